@@ -29,6 +29,7 @@ class NavConfig:
     distance_scale: float = 10.0  # [m] goal distance is divided by this in the observation
     progress_reward: float = 0.0  # [1/m] optional potential-based term k (d_before - d_after)
     speed_reward: float = 0.5  # [s/m] the baseline's v/2 term
+    time_penalty: float = 0.0  # optional cost of every step that neither collides nor arrives
     max_steps: int | None = None  # episode limit; None: the scenario's max_steps (500)
 
     def __post_init__(self):

@@ -58,6 +58,7 @@ class NavCore:
         prm[kernels.P_WANDER] = WANDER_ACCEL
         prm[kernels.P_PROGRESS] = cfg.progress_reward
         prm[kernels.P_SPEED] = cfg.speed_reward
+        prm[kernels.P_TIME] = cfg.time_penalty
         self.params = prm
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, bool)

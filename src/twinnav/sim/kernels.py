@@ -215,15 +215,8 @@ def wrap_angle(a):
 
 # Scalar parameters of the fused step, packed in one float64 array (indices below).
 P_DT, P_VMIN, P_VMAX, P_WMAX, P_COLL, P_GOAL_R, P_R_GOAL, P_R_COLL, P_SHAPE, P_RMAX = range(10)
-P_DSCALE, P_AMIN, P_INC, P_LAYOUT, P_WANDER, P_PROGRESS, P_SPEED, N_PARAMS = (
-    10,
-    11,
-    12,
-    13,
-    14,
-    15,
-    16,
-    17,
+P_DSCALE, P_AMIN, P_INC, P_LAYOUT, P_WANDER, P_PROGRESS, P_SPEED, P_TIME, N_PARAMS = range(
+    10, 19
 )
 
 
@@ -413,6 +406,7 @@ def _step_world(i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_s
         # optional potential-based progress term (Ng et al. 1999: leaves the optimal policy as is)
         reward[i] = (
             prm[P_SPEED] * v
+            - prm[P_TIME]
             - abs(om) / 2.0
             - r3 / 2.0
             + prm[P_PROGRESS] * (d_before - goal_distance[i])
