@@ -618,3 +618,27 @@ def test_mixed_sampler_is_deterministic_given_the_generator():
     )
     with pytest.raises(ValueError):
         MixedSampler(a.replay, a.priority, 1.5)
+
+
+def test_mixed_sampler_demo_fraction_puts_demonstrations_in_every_batch():
+    replay = ReplayBuffer(100, OBS, ACT)
+    priority = PrioritizedBuffer(1100, OBS, ACT, demo_capacity=100)
+    replay.add(*transitions(0, 50))
+    priority.add(*transitions(1000, 1000))  # the demos' priority share is tiny ...
+    sampler = MixedSampler(replay, priority, 0.5)
+    rng = np.random.default_rng(3)
+    assert sampler.sample(40, rng, demo_fraction=0.25).is_demo.sum() == 0  # ... none stored yet
+    priority.add(*transitions(5000, 3), is_demo=True)
+    for _ in range(20):
+        b = sampler.sample(40, rng, demo_fraction=0.25)
+        # the last 10 rows are demonstrations; the prioritized rows may hold more
+        assert b.obs.shape == (40, OBS) and b.is_demo[-10:].all() and b.is_demo.sum() >= 10
+        assert set(serials(b)[b.is_demo]) <= {5000, 5001, 5002}
+        assert (b.weights[b.is_demo] == 1).all() and b.from_priority[b.is_demo].all()
+        assert (b.indices[b.is_demo] < 100).all()  # slots of the protected region
+    sampler.update_priorities(b, np.full(40, 2.0))  # demo slots take their TD errors too
+    assert (priority.priorities(np.unique(b.indices[b.is_demo])) > 1.0).all()
+    with pytest.raises(ValueError, match="demo_fraction"):
+        sampler.sample(40, rng, demo_fraction=1.0)
+    with pytest.raises(ValueError, match="none stored"):
+        PrioritizedBuffer(10, OBS, ACT, demo_capacity=2).sample_demos(4, rng)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 from types import SimpleNamespace
@@ -342,7 +343,9 @@ def test_soft_update_is_lerp_towards_the_updated_online_networks():
 
 
 def test_behaviour_cloning_term_on_demo_rows_and_its_decay():
-    cfg = dataclasses.replace(TINY, policy_delay=1, bc_weight_start=2.0, bc_decay_updates=10)
+    cfg = dataclasses.replace(
+        TINY, policy_delay=1, bc_weight_start=2.0, bc_decay_updates=10, bc_q_filter=False
+    )
     agent = TD3(OBS, ACT, cfg)
     rng = np.random.default_rng(8)
     demo = np.array([True, False, True, False, False, False, False, False])
@@ -358,10 +361,34 @@ def test_behaviour_cloning_term_on_demo_rows_and_its_decay():
     np.testing.assert_allclose(weights[:9], 2.0 * (1 - np.arange(2, 11) / 10), atol=1e-12)
     assert weights[-1] == 0.0 and "losses/bc" not in agent.update(b)
 
-    agent.start_bc_schedule(weight=1.0)  # human retraining restarts it
+    agent.start_bc_schedule(weight=1.0, decay_updates=4)  # human retraining restarts it
     assert agent.bc_weight() == 1.0 and "losses/bc" in agent.update(b)
+    assert agent.bc_weight() == pytest.approx(1.0 - 1 / 4)
     with pytest.raises(ValueError):
         agent.start_bc_schedule(weight=-1.0)
+    with pytest.raises(ValueError):
+        agent.start_bc_schedule(weight=1.0, decay_updates=0)
+
+
+def test_q_filter_clones_only_demo_rows_the_critic_rates_above_the_policy():
+    cfg = dataclasses.replace(TINY, policy_delay=1, bc_weight_start=1.0, bc_q_filter=True)
+    agent = TD3(OBS, ACT, cfg)
+    rng = np.random.default_rng(10)
+    demo = np.zeros(64, bool)
+    demo[::2] = True
+    b = make_batch(rng, 64, is_demo=demo)
+    actor_before = copy.deepcopy(agent.actor)
+    out = agent.update(b)
+    # the actor step reads the critic as the critic step left it, and the actor from before
+    with torch.no_grad():
+        obs, act = torch.tensor(b.obs), torch.tensor(b.action)
+        better = agent.critic.q1_only(obs, act) > agent.critic.q1_only(obs, actor_before(obs))
+        pi = actor_before(obs).numpy()
+    kept = demo & better.numpy()
+    assert 0 < kept.sum() < demo.sum()  # the filter really drops some demo rows here
+    assert out["charts/bc_rows"] == kept.sum()
+    want = ((pi - b.action) ** 2).sum(axis=1)[kept].mean()
+    assert out["losses/bc"] == pytest.approx(want, rel=1e-5)
 
 
 def test_behaviour_cloning_changes_the_actor_step_only_with_demo_rows():

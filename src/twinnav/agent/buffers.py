@@ -483,6 +483,28 @@ class PrioritizedBuffer:
             from_priority=np.ones(batch_size, dtype=bool),
         )
 
+    def sample_demos(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        """``batch_size`` demonstration rows drawn uniformly (with replacement), weights 1.
+
+        DDPGfD-style: a fixed share of demonstrations in every batch however few there are.
+        """
+        _check_batch_size(batch_size)
+        if self._num_demos == 0:
+            raise ValueError("cannot sample demonstrations: none stored")
+        slots = rng.integers(0, self._num_demos, size=batch_size, dtype=np.int64)
+        obs, action, reward, next_obs, done, is_demo = self._data.gather(slots)
+        return Batch(
+            obs,
+            action,
+            reward,
+            next_obs,
+            done,
+            weights=np.ones(batch_size, dtype=np.float32),
+            indices=slots,
+            is_demo=is_demo,
+            from_priority=np.ones(batch_size, dtype=bool),
+        )
+
     def update_priorities(self, indices: ArrayLike, td_errors: ArrayLike) -> None:
         """Set ``p_i`` from the TD errors of slots ``indices`` (e.g. ``Batch.indices``).
 
@@ -639,7 +661,9 @@ class MixedSampler:
 
     ``round(batch_size * priority_fraction)`` rows (Python rounding, ties to even) come from
     ``priority``, the rest from ``replay``, concatenated in that order (replay rows first); if one
-    buffer is empty, all rows come from the other.
+    buffer is empty, all rows come from the other. With ``demo_fraction > 0`` and demonstrations
+    stored, ``round(batch_size * demo_fraction)`` rows are demonstrations drawn uniformly from
+    the priority buffer's protected region, appended last, and the two buffers share the rest.
     """
 
     def __init__(
@@ -651,9 +675,18 @@ class MixedSampler:
         self.priority = priority
         self.priority_fraction = float(priority_fraction)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+    def sample(
+        self, batch_size: int, rng: np.random.Generator, demo_fraction: float = 0.0
+    ) -> Batch:
         """One batch of ``batch_size`` rows; ``Batch.from_priority`` tells the sources apart."""
         _check_batch_size(batch_size)
+        if not 0.0 <= demo_fraction < 1.0:
+            raise ValueError(f"demo_fraction must be in [0, 1), got {demo_fraction}")
+        n_demo = round(batch_size * demo_fraction) if self.priority.num_demos else 0
+        if n_demo > 0 and n_demo < batch_size:
+            rest = self.sample(batch_size - n_demo, rng)
+            demos = self.priority.sample_demos(n_demo, rng)
+            return Batch(*(np.concatenate(pair) for pair in zip(rest, demos, strict=True)))
         if len(self.replay) == 0 and len(self.priority) == 0:
             raise ValueError("cannot sample: both buffers are empty")
         n_priority = round(batch_size * self.priority_fraction)

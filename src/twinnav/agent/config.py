@@ -71,6 +71,10 @@ class TD3Config:
     """Initial weight of the behaviour-cloning term on demo rows (0 disables it)."""
     bc_decay_updates: int = 10_000
     """Gradient updates over which the behaviour-cloning weight falls linearly to 0."""
+    bc_q_filter: bool = True
+    """Clone a demo row only where the critic rates the demonstrated action above the policy's
+    own, Q1(s, a_demo) > Q1(s, pi(s)) (Nair et al. 2018's Q-filter): the policy follows the human
+    where the human is better and is free to do better elsewhere."""
     seed: int = 0
     """Seed of network initialisation and of the agent's own noise generators."""
 
@@ -134,6 +138,7 @@ _TYPES: dict[str, str] = {
     "torch_threads": "int?",
     "bc_weight_start": "float",
     "bc_decay_updates": "int",
+    "bc_q_filter": "bool",
     "seed": "int",
 }
 
@@ -160,6 +165,10 @@ def _check_type(name: str, value: Any, kind: str) -> Any:
         value = float(value)
         if not math.isfinite(value):
             raise ConfigError(f"TD3Config.{name}: must be finite, got {value!r}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise fail("true or false")
         return value
     if kind == "str":
         if not isinstance(value, str):

@@ -8,8 +8,12 @@ One gradient step, :meth:`TD3.update`, does:
 3. Critic step on the importance-weighted squared TD errors of both critics:
    L = mean_i w_i * ((Q1(s_i, a_i) - y_i)^2 + (Q2(s_i, a_i) - y_i)^2).
 4. Every ``policy_delay``-th call: actor step on -mean Q1(s, pi(s)) (the paper's eq. 2), plus,
-   while it is switched on, ``bc_weight * mean over demo rows of ||pi(s) - a_demo||^2``; then
-   soft target updates, target <- target + tau * (online - target), for actor and both critics.
+   while it is switched on, the behaviour-cloning term
+   ``bc_weight * mean|Q1(s, pi(s))| * mean over kept demo rows of ||pi(s) - a_demo||^2``: scaled
+   by the critic's magnitude as TD3+BC does (Fujimoto & Gu 2021), so the weight is unit-free, and
+   with ``bc_q_filter`` a demo row is kept only where Q1(s, a_demo) > Q1(s, pi(s)) (Nair et al.
+   2018); then soft target updates, target <- target + tau * (online - target), for actor and
+   both critics.
 
 The batch is duck-typed: any object with ``obs (B, O)``, ``action (B, A)``, ``reward (B,)``,
 ``next_obs (B, O)``, ``done (B,)`` (1 = terminal, not a time-out) and optionally ``weights (B,)``
@@ -98,6 +102,8 @@ class TD3:
         """Value of ``updates`` at which the behaviour-cloning schedule (re)started."""
         self.bc_weight_start = config.bc_weight_start
         """Behaviour-cloning weight at ``bc_start``; it falls linearly to 0."""
+        self.bc_decay_updates = config.bc_decay_updates
+        """Updates over which it falls (``config.bc_decay_updates`` unless a schedule said)."""
 
         self._actor_params = list(self.actor.parameters())
         self._online_params = self._actor_params + list(self.critic.parameters())
@@ -149,18 +155,26 @@ class TD3:
 
     def bc_weight(self) -> float:
         """Current behaviour-cloning weight: linear from ``bc_weight_start`` to 0."""
-        done = (self.updates - self.bc_start) / self.config.bc_decay_updates
+        done = (self.updates - self.bc_start) / self.bc_decay_updates
         return self.bc_weight_start * max(0.0, 1.0 - done)
 
-    def start_bc_schedule(self, weight: float | None = None) -> None:
+    def start_bc_schedule(
+        self, weight: float | None = None, decay_updates: int | None = None
+    ) -> None:
         """Restart the behaviour-cloning decay from now (e.g. when human retraining begins).
 
-        ``weight`` overrides ``config.bc_weight_start`` as the starting weight.
+        ``weight`` overrides ``config.bc_weight_start`` as the starting weight and
+        ``decay_updates`` ``config.bc_decay_updates`` as the length of the decay.
         """
         if weight is not None and not weight >= 0.0:
             raise ValueError(f"behaviour-cloning weight must be >= 0, got {weight!r}")
+        if decay_updates is not None and not decay_updates >= 1:
+            raise ValueError(f"behaviour-cloning decay must be >= 1 update, got {decay_updates!r}")
         self.bc_start = self.updates
         self.bc_weight_start = self.config.bc_weight_start if weight is None else float(weight)
+        self.bc_decay_updates = (
+            self.config.bc_decay_updates if decay_updates is None else int(decay_updates)
+        )
 
     def update(self, batch: Any) -> dict[str, Any]:
         """One TD3 gradient step on ``batch``; returns metrics and per-sample TD errors.
@@ -205,15 +219,21 @@ class TD3:
         bc_w = self.bc_weight()
         if self.updates % cfg.policy_delay == 0:
             pi = self.actor(obs)
-            actor_loss = -self.critic.q1_only(obs, pi).mean()
+            q_pi = self.critic.q1_only(obs, pi)
+            actor_loss = -q_pi.mean()
             is_demo = getattr(batch, "is_demo", None)
             if bc_w > 0.0 and is_demo is not None:
                 demo = self._as_column(is_demo, n, "is_demo")
+                if cfg.bc_q_filter:  # the human's action only where the critic rates it higher
+                    with torch.no_grad():
+                        better = self.critic.q1_only(obs, action) > q_pi
+                    demo = demo * better.to(demo.dtype)
                 per_row = (pi - action).square().sum(dim=-1)
                 bc = (per_row * demo).sum() / demo.sum().clamp_min(1.0)
-                actor_loss = actor_loss + bc_w * bc
-                names.append("losses/bc")
-                values.append(bc.detach())
+                scale = q_pi.detach().abs().mean()
+                actor_loss = actor_loss + bc_w * scale * bc
+                names += ["losses/bc", "charts/bc_rows"]
+                values += [bc.detach(), demo.sum()]
             self.actor_optim.zero_grad(set_to_none=True)
             actor_loss.backward(inputs=self._actor_params)
             self.actor_optim.step()
@@ -253,6 +273,7 @@ class TD3:
                 "updates": self.updates,
                 "actor_updates": self.actor_updates,
                 "bc_start": self.bc_start,
+                "bc_decay_updates": self.bc_decay_updates,
             },
             "bc_weight_start": self.bc_weight_start,
             "generator": self.generator.get_state(),
@@ -281,6 +302,8 @@ class TD3:
         self.updates = int(counters["updates"])
         self.actor_updates = int(counters["actor_updates"])
         self.bc_start = int(counters["bc_start"])
+        # checkpoints written before the decay length was kept: the config's
+        self.bc_decay_updates = int(counters.get("bc_decay_updates", self.config.bc_decay_updates))
         self.bc_weight_start = float(state["bc_weight_start"])
         self.generator.set_state(state["generator"])
         self.np_random.bit_generator.state = state["np_random"]
