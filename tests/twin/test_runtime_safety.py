@@ -174,3 +174,40 @@ def test_retraining_with_a_human_restarts_the_behaviour_cloning_decay():
     r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=500), settings=settings)
     r.run(core, human=ScriptedHuman(sc.width, sc.height))
     assert agent.bc_start >= 50_000 and agent.bc_weight_start == 0.5
+
+
+def test_human_assisted_retraining_uses_the_demonstrations_three_ways():
+    """Demo rows in every batch, Q-filtered cloning on, episodes restarted on the human's way."""
+    from twinnav.agent.config import TD3Config
+    from twinnav.agent.td3 import TD3
+    from twinnav.envs.core import NavCore
+    from twinnav.experiments.missions import rehearsal_buffers
+    from twinnav.human.operators import ScriptedHuman
+    from twinnav.twin.retrain import Retrainer, RetrainSettings
+
+    agent = TD3(24, 2, TD3Config(hidden=(32, 32), replay_size=5000, priority_size=5000))
+    sc = load_scenario("test-close")
+    core = NavCore(sc, 1)
+    core.reset(0)
+    settings = RetrainSettings(max_episodes=24, max_seconds=30, worlds=4, episode_steps=40,
+                               demo_resets=1.0, validate_every=1000)  # fmt: skip
+    sampler, replay, priority = rehearsal_buffers(agent, NavConfig(), steps=500)
+    r = Retrainer(agent, sampler, replay, priority, settings=settings)
+    seen = []
+    real_sample = r._sample
+
+    def spy():
+        batch = real_sample()
+        seen.append(int(batch.is_demo.sum()))
+        return batch
+
+    r._sample = spy
+    result = r.run(core, human=ScriptedHuman(sc.width, sc.height))
+    assert result.human_steps > 0 and priority.num_demos == result.human_steps
+    first_demo = next(k for k, d in enumerate(seen) if d > 0)
+    share = round(agent.config.batch_size * settings.demo_fraction)  # 10 of Table I's 40
+    assert share == 10 and all(d >= share for d in seen[first_demo:])  # every batch from then
+    starts = [e["start"] for e in result.per_episode]
+    assert "human path" in starts  # agent episodes began on the human's way ...
+    assert all(e["start"] == "halt" for e in result.per_episode if e["human"])  # ... not world 0
+    assert agent.bc_decay_updates == settings.demo_bc_updates

@@ -1,47 +1,131 @@
 """``twinnav bench retrain``: time from halt to resume, hitl (scripted operator) against td3dt.
 
-Same scenarios, same seeds, one run: for every mission of either method each retraining's wall
-time is collected; the figures are the medians over all retrainings of each method and their
-ratio. Scenarios: ``test-close`` (the paper's scene b) and two harder ones, ``test-u-trap`` and
-``test-gap``. It also reports how far the retrained policy's actions stay from the human's on the
-states the human demonstrated (0 would be a copy: the paper's "does not overly focus on
-human-like behaviour").
+A controlled comparison: both methods retrain from the *same* halts. For every scenario and
+seed a twin mission runs under the ``default`` reality until its first halt that needs learning
+(one the present policy cannot already solve from the twin's snapshot). That halt is captured
+whole -- the twin's world, the agent (weights and optimizers) and its buffers -- and the mission
+stops there. Then a copy of it retrains as TD3DT (no human) and another copy with the scripted
+operator (hitl), each with the same seed and budget (60 s wall clock). Reported: every paired
+halt-to-resume time (a retraining that runs out of budget counts its full budget), the medians
+of each method and their ratio (``speedup``), and how often each validated.
+
+It also reports how far the retrained policy's actions stay from the human's on the states the
+human demonstrated (0 would be a copy: the paper's "does not overly focus on human-like
+behaviour").
+
+Scenarios: ``test-close`` (the paper's scene b) and the harder ``test-u-trap``, ``test-gap``,
+``test-dense`` and ``test-slalom``.
 """
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
-SCENARIOS = ("test-close", "test-u-trap", "test-gap")
+SCENARIOS = ("test-close", "test-u-trap", "test-gap", "test-dense", "test-slalom")
+
+
+class _Captured(Exception):
+    """Raised from inside the mission to stop it at the captured halt."""
+
+
+def capture_halt(scenario, pre, seed: int, reality: str = "default"):
+    """The first halt of a td3dt mission that needs learning, or None if it has none.
+
+    Returns a dict: ``snapshot`` (the twin's world), ``scenario``, ``nav``, ``time_s`` (mission
+    time of the halt), ``reason`` and ``state`` = (agent, sampler, replay, priority) as they were.
+    """
+    from twinnav.experiments.missions import run_mission
+
+    found: dict = {}
+
+    def on_runtime(rt):
+        original = rt.retrainer.run
+
+        def run(source, human=None, on_status=None, abort=None):
+            snap = source.snapshot(0)
+            ok, _ = rt.retrainer.validate(source, snap)
+            if ok:  # nothing to learn here: let the mission go on
+                return original(source, human=human, on_status=on_status, abort=abort)
+            r = rt.retrainer
+            found.update(
+                snapshot=snap,
+                scenario=source.scenarios[0],
+                nav=source.config,
+                time_s=rt.clock,
+                reason=rt.modes.reason,
+                state=copy.deepcopy((r.agent, r.sampler, r.replay, r.priority)),
+            )
+            raise _Captured
+
+        rt.retrainer.run = run
+        return None
+
+    try:
+        run_mission(scenario, "td3dt", pre, reality=reality, seed=seed, on_runtime=on_runtime)
+    except _Captured:
+        return found
+    return None
+
+
+def retrain_from(halt: dict, method: str, seed: int, settings=None):
+    """Retrain a fresh copy of a captured halt as ``method`` (td3dt or hitl); the result."""
+    from twinnav.envs.core import NavCore
+    from twinnav.experiments.commands import _human
+    from twinnav.twin.retrain import Retrainer
+
+    agent, sampler, replay, priority = copy.deepcopy(halt["state"])
+    source = NavCore(halt["scenario"], 1, halt["nav"])
+    source.restore(0, halt["snapshot"])
+    human = _human(method, "scripted", halt["scenario"], seed)
+    retrainer = Retrainer(agent, sampler, replay, priority, settings, seed)
+    return retrainer.run(source, human=human)
 
 
 def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=None, log=print):
-    from twinnav.experiments.commands import _human
-    from twinnav.experiments.missions import load_pretrained, run_mission
+    from twinnav.experiments.missions import load_pretrained
 
     pre = load_pretrained(model)
     times = {"td3dt": [], "hitl": []}
-    outcomes = {"td3dt": [], "hitl": []}
+    validated = {"td3dt": [], "hitl": []}
+    pairs = []
     human_steps = []
     gaps = []  # (before, after) mean |pi(s) - a_human| on the demonstrated states
+    no_halt = []
     for sc in scenarios:
         for seed in range(seeds):
+            halt = capture_halt(sc, pre, seed, reality)
+            if halt is None:
+                no_halt.append(f"{sc}/{seed}")
+                log(f"{sc:12s} seed {seed}: no halt that needed learning")
+                continue
+            row = {"scenario": sc, "seed": seed, "halt_time_s": round(halt["time_s"], 2)}
             for method in ("td3dt", "hitl"):
-                human = _human(method, "scripted", sc, seed)
-                rep = run_mission(sc, method, pre, reality=reality, seed=seed, human=human)
-                times[method] += [r["seconds"] for r in rep.retrainings]
-                outcomes[method].append(rep.outcome)
+                res = retrain_from(halt, method, seed)
+                times[method].append(res.seconds)
+                validated[method].append(res.success)
+                row[method] = {
+                    "seconds": round(res.seconds, 2),
+                    "validated": res.success,
+                    "episodes": res.episodes,
+                    "updates": res.updates,
+                    "human_steps": res.human_steps,
+                }
                 if method == "hitl":
-                    human_steps += [r["human_steps"] for r in rep.retrainings]
-                    gaps += [
-                        (r["imitation_gap_before"], r["imitation_gap_after"])
-                        for r in rep.retrainings
-                        if r.get("imitation_gap_after") is not None
-                    ]
-                log(
-                    f"{sc:12s} seed {seed} {method:6s}: {rep.outcome:16s} retrainings "
-                    + ", ".join(f"{r['seconds']:.1f} s" for r in rep.retrainings)
+                    human_steps.append(res.human_steps)
+                    if res.imitation_gap_after is not None:
+                        gaps.append((res.imitation_gap_before, res.imitation_gap_after))
+            pairs.append(row)
+            log(
+                f"{sc:12s} seed {seed} halt at {halt['time_s']:5.1f} s: "
+                + " | ".join(
+                    f"{m} {row[m]['seconds']:5.1f} s "
+                    f"{'validated' if row[m]['validated'] else 'budget out'} "
+                    f"({row[m]['episodes']} episodes)"
+                    for m in ("td3dt", "hitl")
                 )
+            )
     med = {m: float(np.median(v)) if v else None for m, v in times.items()}
     out = {
         "scenarios": list(scenarios),
@@ -50,18 +134,20 @@ def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=Non
         "hitl_median_s": med["hitl"],
         "td3dt_median_s": med["td3dt"],
         "speedup": (med["td3dt"] / med["hitl"]) if med["hitl"] and med["td3dt"] else None,
-        "hitl_retrainings": len(times["hitl"]),
-        "td3dt_retrainings": len(times["td3dt"]),
-        "hitl_success_rate": outcomes["hitl"].count("success") / len(outcomes["hitl"]),
-        "td3dt_success_rate": outcomes["td3dt"].count("success") / len(outcomes["td3dt"]),
+        "halts": len(pairs),
+        "no_learning_halt": no_halt,
+        "hitl_validated": sum(validated["hitl"]),
+        "td3dt_validated": sum(validated["td3dt"]),
         "human_steps_per_retraining": human_steps,
         "imitation_gap_before_median": float(np.median([g[0] for g in gaps])) if gaps else None,
         "imitation_gap_after_median": float(np.median([g[1] for g in gaps])) if gaps else None,
-        "retrain_seconds": times,
+        "pairs": pairs,
     }
     log(
-        f"median halt-to-resume: hitl {_s(med['hitl'])}, td3dt {_s(med['td3dt'])}, speedup "
+        f"{len(pairs)} halts: median halt-to-resume hitl {_s(med['hitl'])}, td3dt "
+        f"{_s(med['td3dt'])}, speedup "
         + (f"{out['speedup']:.2f}x" if out["speedup"] else "n/a")
+        + f"; validated hitl {out['hitl_validated']}, td3dt {out['td3dt_validated']}"
     )
     if gaps:
         log(

@@ -10,6 +10,16 @@ A human (or the scripted stand-in) may drive world 0 during the first ``human_st
 episode: those transitions are stored as demonstrations (the priority buffer's protected region,
 with a priority bonus, and the replay buffer) and the agent's own episodes continue in the other
 worlds. The twin knows nothing of keyboards: a :class:`HumanInput` is handed in.
+
+How the demonstrations are used (the recipe of Nair et al. 2018, "Overcoming exploration in
+reinforcement learning with demonstrations"):
+
+* every update batch holds a fixed share of them (``demo_fraction``), however few there are;
+* a behaviour-cloning term pulls the policy towards the human's action only where the critic
+  rates that action above the policy's own (the Q-filter), with a weight that falls to zero
+  over ``demo_bc_updates`` updates: the paper's "gradually reduce human input";
+* a share of the agent's episodes (``demo_resets``) start from states the human drove through,
+  so the agent practises the way on from there while the validation still starts at the halt.
 """
 
 from __future__ import annotations
@@ -49,7 +59,10 @@ class RetrainSettings:
     validate_every: int = 8  # episodes between validation rollouts
     human_steps: int = 30  # steps of each human-assisted episode a human may drive
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
-    demo_bc_weight: float = 0.0  # behaviour cloning on demo rows, decaying to 0 (0: off)
+    demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
+    demo_bc_updates: int = 2000  # ... falling linearly to 0 over this many updates
+    demo_fraction: float = 0.25  # share of every batch drawn from the demonstrations
+    demo_resets: float = 0.5  # share of episodes started from a state the human drove through
 
 
 @dataclass
@@ -84,6 +97,8 @@ class Retrainer:
         self.priority = priority
         self.s = settings or RetrainSettings()
         self.rng = np.random.default_rng(seed)
+        self._demo_starts: list[dict] = []  # twin states the human drove through (this run)
+        self._starts: list[str] = []
 
     def validate(self, source: NavCore, snap: dict) -> tuple[bool, int]:
         """Deterministic rollout from the snapshot: (reached the goal, steps)."""
@@ -120,9 +135,10 @@ class Retrainer:
             )
         if human is not None and s.demo_bc_weight > 0 and hasattr(self.agent, "start_bc_schedule"):
             # the decay counts from now: a pre-trained agent's update counter is far past it
-            self.agent.start_bc_schedule(s.demo_bc_weight)
+            self.agent.start_bc_schedule(s.demo_bc_weight, s.demo_bc_updates)
         n = s.worlds
         core = NavCore([source.scenarios[0]] * n, n, source.config)
+        self._starts = ["halt"] * n  # where each world's present episode began
         for i in range(n):
             self._restart(core, i, snap)
         episodes = updates = human_total = 0
@@ -131,6 +147,7 @@ class Retrainer:
         human_left = s.human_steps if human is not None and s.human_episodes > 0 else 0
         human_episode = 0
         demos = []  # (state, human action, the policy's own action then)
+        self._demo_starts = []
         realtime = bool(getattr(human, "realtime", False))
         last_human = time.monotonic()
         sim_time = 0.0
@@ -159,6 +176,8 @@ class Retrainer:
                     demo[0] = True
                     human_total += 1
                     demos.append((obs[0].copy(), actions[0].copy(), self.agent.act(obs[0])))
+                    if human_total > 1:  # the first one is the halt itself
+                        self._demo_starts.append(core.snapshot(0))
             next_obs, reward, term, trunc, collided, reached = core.step(actions)
             sim_time += core.config.dt
             returns += reward
@@ -172,7 +191,7 @@ class Retrainer:
                 self.priority.add(*(x[demo] for x in tr), is_demo=True)
             credit += s.utd * n
             while credit >= 1.0:
-                batch = self.sampler.sample(self.agent.config.batch_size, self.rng)
+                batch = self._sample()
                 info = self.agent.update(batch)
                 self.sampler.update_priorities(batch, info["td_errors"])
                 updates += 1
@@ -185,6 +204,7 @@ class Retrainer:
                         "episode": int(episode_id[i]),
                         "outcome": outcome,
                         "return": float(returns[i]),
+                        "start": self._starts[i],
                         "human": bool(
                             i == 0 and episode_id[0] == human_episode and human is not None
                         ),
@@ -196,7 +216,7 @@ class Retrainer:
                 episode_id[i] = next_episode
                 next_episode += 1
                 returns[i] = 0.0
-                self._restart(core, int(i), snap)
+                self._restart(core, int(i), snap, from_demo=i != 0)
                 if on_status is not None:
                     st = _status(core, sim_time, episodes, "agent")
                     st.update(
@@ -243,7 +263,21 @@ class Retrainer:
             gap_after,
         )
 
-    def _restart(self, core: NavCore, i: int, snap: dict) -> None:
+    def _sample(self):
+        """One update batch; a ``demo_fraction`` share of demonstrations once there are some."""
+        size = self.agent.config.batch_size
+        if self.s.demo_fraction > 0 and getattr(self.priority, "num_demos", 0) > 0:
+            return self.sampler.sample(size, self.rng, demo_fraction=self.s.demo_fraction)
+        return self.sampler.sample(size, self.rng)
+
+    def _restart(self, core: NavCore, i: int, snap: dict, from_demo: bool = False) -> None:
+        """World i back to the halt -- or, for a ``demo_resets`` share of the agent's episodes
+        once a human has driven, to a random state along the human's way."""
+        starts = self._demo_starts
+        self._starts[i] = "halt"
+        if from_demo and starts and self.rng.random() < self.s.demo_resets:
+            snap = starts[int(self.rng.integers(len(starts)))]
+            self._starts[i] = "human path"
         core.restore(i, snap)
         core.steps[i] = 0
         core.max_steps[i] = self.s.episode_steps
