@@ -2,7 +2,8 @@
 
 Each control cycle (10 Hz):
 
-1. read the newest scan and odometry from the robot (stale data halts it);
+1. read the newest scan and odometry from the robot (stale data halts it); the twin methods
+   correct the odometry's drift against the known walls (:mod:`twinnav.twin.localization`);
 2. perception turns the scan into obstacles, the tracker follows them across scans;
 3. the virtual twin is rebuilt from the tracks, the virtual robot at the odometry pose;
 4. the policy acts on the twin's own clean observation;
@@ -27,6 +28,7 @@ import numpy as np
 from twinnav.envs.config import NavConfig
 from twinnav.robots.base import Odometry, Robot, Scan
 from twinnav.twin.mirror import VirtualTwin
+from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.modes import Mode, ModeMachine
 from twinnav.twin.perception import Perception
 from twinnav.twin.policy import NumpyActor
@@ -45,6 +47,7 @@ class TwinSettings:
     max_retrainings: int = 5  # retrainings that had to learn; then an operator is needed
     max_risk_events: int = 30  # halts of any kind (also those the policy already solved)
     realtime: bool = False  # pace cycles by the wall clock (a real robot); sim robots advance
+    localize: bool = True  # twin methods correct odometry drift against the known walls
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
 
@@ -125,6 +128,10 @@ class TwinRuntime:
             sampler, replay, priority = buffers
             self.retrainer = Retrainer(agent, sampler, replay, priority, self.s.retrain, seed)
         self.on_cycle = on_cycle
+        # the TD3 baseline drives on raw odometry; the twin localises against its known walls
+        self.localizer = (
+            WallLocalizer(width, height) if self.s.method != "td3" and self.s.localize else None
+        )
         self._actor = NumpyActor(agent)
         self.prev_action = self.nav.twist_to_action(0.0, 0.0).astype(np.float64)
         self.clock = 0.0  # [s] mission time: travel plus halted
@@ -180,6 +187,8 @@ class TwinRuntime:
             self.command = (0.0, 0.0)
             self.modes.to(Mode.HALTED, self.clock, stale)
             return None
+        if self.localizer is not None:
+            odom = self.localizer.correct(scan, odom)
         self.last_scan, self.last_odom = scan, odom
         if math.hypot(odom.x - self.goal[0], odom.y - self.goal[1]) < self.nav.goal_radius:
             robot.stop()
@@ -191,7 +200,8 @@ class TwinRuntime:
             action = np.asarray(self._policy(obs), dtype=np.float64)
             self._forward(action)
             return None
-        detections = self.perception.detect(scan, odom)
+        # obstacles placed from where the robot was when the scan was taken (it arrives late)
+        detections = self.perception.detect(scan, odom_at(odom, float(scan.stamp)))
         tracks = self.tracker.update(detections, scan.stamp)
         self.twin.mirror(tracks, odom, self.prev_action)
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, self.s.control_dt)
