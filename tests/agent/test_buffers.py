@@ -642,3 +642,22 @@ def test_mixed_sampler_demo_fraction_puts_demonstrations_in_every_batch():
         sampler.sample(40, rng, demo_fraction=1.0)
     with pytest.raises(ValueError, match="none stored"):
         PrioritizedBuffer(10, OBS, ACT, demo_capacity=2).sample_demos(4, rng)
+
+
+def test_a_deep_copied_prioritized_buffer_samples_what_is_added_to_it():
+    import copy
+
+    buf = PrioritizedBuffer(64, OBS, ACT)
+    buf.add(*transitions(0, 8))
+    twin = copy.deepcopy(buf)  # e.g. a halt captured to be retrained twice
+    twin.add(*transitions(100, 40))
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(20):
+        b = twin.sample(16, rng)
+        assert np.isfinite(b.weights).all() and (b.weights > 0).all()
+        seen |= set(serials(b))
+    assert len(seen & set(range(100, 140))) > 20  # the rows added to the copy are drawn
+    twin.update_priorities(b.indices, np.full(16, 5.0))
+    assert twin.priorities(b.indices).min() > 1.0 and buf.priorities(b.indices).max() <= 1.0
+    assert len(buf) == 8  # the original is untouched

@@ -358,7 +358,6 @@ class PrioritizedBuffer:
         self._data = _Transitions(self.capacity, self.obs_dim, self.act_dim)
         self._data.is_demo[: self.demo_capacity] = True
         self._sum = SumTree(self.capacity)
-        self._leaves = self._sum.leaves  # read-only view, valid for the tree's lifetime
         self._min = MinTree(self.capacity)  # holds inf for empty slots and priority-0 slots
         self._max_priority = 1.0
         self._sample_calls = 0
@@ -367,6 +366,12 @@ class PrioritizedBuffer:
         self._num_demos = 0
         self._agent_ptr = 0
         self._num_agent = 0
+
+    @property
+    def _leaves(self) -> np.ndarray:
+        # A fresh view each time: one kept as an attribute would, in a deep copy of the buffer,
+        # become a frozen copy of the leaves instead of a view of the copied tree.
+        return self._sum.leaves
 
     # --- size and schedule ------------------------------------------------------------------
 

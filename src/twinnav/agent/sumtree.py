@@ -101,6 +101,18 @@ class SumTree:
         """Sum of all leaves (the same float the search compares against)."""
         return float(self._refresh_bounds()[-1])
 
+    # Copies (copy.deepcopy, e.g. of a captured halt) must keep ``_top`` a view of their own
+    # tree: a copied view would be a frozen copy of the top level.
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_top"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._top = self._tree[self._top_first : 2 * self._top_first]
+        self._bounds_valid = False
+
     def _refresh_bounds(self) -> np.ndarray:
         """The cumulative sums of the top level, recomputed once after each write."""
         if not self._bounds_valid:
@@ -271,6 +283,15 @@ class MinTree:
                 break
             n = padded // f
         self._rows = [level.reshape(-1, f) for level in self._levels]
+
+    def __getstate__(self) -> dict:  # ``_rows`` are views of ``_levels``: rebuilt in a copy
+        state = self.__dict__.copy()
+        del state["_rows"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._rows = [level.reshape(-1, self.FANOUT) for level in self._levels]
 
     def min(self) -> float:
         """Minimum over all leaves (``inf`` if every leaf is empty)."""
