@@ -301,3 +301,20 @@ def test_ids_are_unique_and_increasing():
             seen.append(t.id)
     assert seen == sorted(seen)
     assert len(set(seen)) == 10
+
+
+def test_a_long_box_whose_seen_part_slides_is_not_a_moving_obstacle():
+    """A wall stub coming into view: its detected centre slides along it at walking speed."""
+    tracker = Tracker()
+    for i in range(30):
+        t = i * DT
+        seen = 2.0 + 0.05 * i  # [m] of the 8 m stub in view, growing 0.5 m/s
+        track = tracker.update([box_det(10.0, 1.0 + seen / 2, 0.4, seen, 0.0, faces=1)], t)
+    (track,) = track
+    assert track.speed > TrackerConfig().moving_speed  # the filter sees the centre move ...
+    assert track.radius > TrackerConfig().moving_max_radius
+    assert not track.is_moving  # ... but something that size is not mirrored as moving
+    small = Tracker()
+    for i in range(30):  # the same slide on a compact obstacle is motion
+        out = small.update([circle_det(5.0, 1.0 + 0.025 * i, 0.3)], i * DT)
+    assert out[0].is_moving

@@ -91,6 +91,12 @@ class TrackerConfig:
     static track (a few cm/s) and below a slow walk (~0.5 m/s). A track must also be faster than
     its own 1-sigma velocity uncertainty, which is large for a young track."""
 
+    moving_max_radius: float = 1.0
+    """[m] Largest circumradius a moving track may have. What moves among robots is compact
+    (people, robots, carts); an extended obstacle -- a wall stub, a long box -- only *seems* to
+    move, its centre sliding as more of it comes into view, and mirrored as a moving circle of its
+    half length it would swallow the robot."""
+
     moving_min_hits: int = 8
     """Hits before ``is_moving`` may be true: a new track's velocity comes from differencing a
     few noisy centres (0.2 m/s of noise at 2 cm range noise after 5 scans) until the filter
@@ -316,6 +322,7 @@ class _State:
             confirmed=confirmed,
             is_moving=confirmed
             and self.hits >= cfg.moving_min_hits
+            and radius <= cfg.moving_max_radius
             and speed > max(cfg.moving_speed, math.sqrt(max(self.p11, 0.0))),
             first_seen=self.first_seen,
             last_seen=self.last_seen,
