@@ -92,10 +92,10 @@ class TrackerConfig:
     its own 1-sigma velocity uncertainty, which is large for a young track."""
 
     moving_max_radius: float = 1.0
-    """[m] Largest circumradius a moving track may have. What moves among robots is compact
-    (people, robots, carts); an extended obstacle -- a wall stub, a long box -- only *seems* to
-    move, its centre sliding as more of it comes into view, and mirrored as a moving circle of its
-    half length it would swallow the robot."""
+    """[m] Largest radius a moving track may have, and only a circle track may move. What moves
+    among robots is compact and shows the lidar an arc (people, robots); a flat face -- a wall
+    stub, a long box -- only *seems* to move, its centre sliding as more of it comes into view,
+    and mirrored as a moving circle of its half length it would swallow the robot."""
 
     moving_min_hits: int = 8
     """Hits before ``is_moving`` may be true: a new track's velocity comes from differencing a
@@ -322,6 +322,7 @@ class _State:
             confirmed=confirmed,
             is_moving=confirmed
             and self.hits >= cfg.moving_min_hits
+            and kind == "circle"
             and radius <= cfg.moving_max_radius
             and speed > max(cfg.moving_speed, math.sqrt(max(self.p11, 0.0))),
             first_seen=self.first_seen,
