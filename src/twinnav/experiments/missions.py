@@ -305,4 +305,3 @@ def summarize_missions(reports: list[MissionReport]) -> dict:
     names = list(dict.fromkeys(r.scenario for r in reports))
     out["per_scenario"] = {n: block([r for r in reports if r.scenario == n]) for n in names}
     return out
-

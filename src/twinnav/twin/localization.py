@@ -78,7 +78,11 @@ class WallLocalizer:
                 x, y, th = new
                 cth = _wrap(th - then.yaw)
                 c, s = math.cos(cth), math.sin(cth)
-                self.correction = (x - (c * then.x - s * then.y), y - (s * then.x + c * then.y), cth)
+                self.correction = (
+                    x - (c * then.x - s * then.y),
+                    y - (s * then.x + c * then.y),
+                    cth,
+                )
                 self.accepted += 1
         x, y, th = self.pose(odom)
         return replace(odom, x=x, y=y, yaw=th)
@@ -106,7 +110,9 @@ class WallLocalizer:
             c, s = math.cos(th), math.sin(th)
             px, py = x + c * bx - s * by, y + s * bx + c * by
             # distance to each wall line: x = 0, x = W, y = 0, y = H
-            d = np.stack([np.abs(px), np.abs(px - self.width), np.abs(py), np.abs(py - self.height)])
+            d = np.stack(
+                [np.abs(px), np.abs(px - self.width), np.abs(py), np.abs(py - self.height)]
+            )
             order = np.argsort(d, axis=0)
             k = order[0]
             near = np.take_along_axis(d, order[:1], axis=0)[0]

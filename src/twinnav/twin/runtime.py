@@ -27,8 +27,8 @@ import numpy as np
 
 from twinnav.envs.config import NavConfig
 from twinnav.robots.base import Odometry, Robot, Scan
-from twinnav.twin.mirror import VirtualTwin
 from twinnav.twin.localization import WallLocalizer, odom_at
+from twinnav.twin.mirror import VirtualTwin
 from twinnav.twin.modes import Mode, ModeMachine
 from twinnav.twin.perception import Perception
 from twinnav.twin.policy import NumpyActor
