@@ -99,3 +99,21 @@ def test_shaping_reward_formula():
     c = core_at((10.0, 0.9, 0.0))  # wall 0.9 m away: r3 = 0.1
     _, r, *_ = c.step(act(c.config, 0.0, 0.0))
     assert r[0] == pytest.approx(-(1.0 - 0.9) / 2, abs=1e-6)  # float32 action: v ~ 1e-8
+
+
+def test_optional_time_smoothness_and_progress_terms():
+    cfg = NavConfig(time_penalty=0.25, smoothness_penalty=0.1, progress_reward=2.0)
+    c = core_at((10.0, 7.5, 0.0), cfg=cfg)
+    prev = c.prev_action[0].copy()  # the reset's: standing still
+    d0 = c.goal_distance[0]
+    a = act(cfg, 0.6, -0.4)
+    _, r, *_ = c.step(a)
+    change = float(((a[0] - prev) ** 2).sum())
+    progress = 2.0 * (d0 - c.goal_distance[0])
+    assert change > 0.3 and progress > 0.0
+    want = 0.6 / 2 - 0.4 / 2 - 0.25 - 0.1 * change + progress
+    assert r[0] == pytest.approx(want, abs=1e-5)
+    d1 = c.goal_distance[0]
+    _, r2, *_ = c.step(a)  # the same action again: no change to pay for
+    want2 = 0.6 / 2 - 0.4 / 2 - 0.25 + 2.0 * (d1 - c.goal_distance[0])
+    assert r2[0] == pytest.approx(want2, abs=1e-5)

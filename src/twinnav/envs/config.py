@@ -30,6 +30,7 @@ class NavConfig:
     progress_reward: float = 0.0  # [1/m] optional potential-based term k (d_before - d_after)
     speed_reward: float = 0.5  # [s/m] the baseline's v/2 term
     time_penalty: float = 0.0  # optional cost of every step that neither collides nor arrives
+    smoothness_penalty: float = 0.0  # optional cost k * |a_t - a_(t-1)|^2 (action units)
     max_steps: int | None = None  # episode limit; None: the scenario's max_steps (500)
 
     def __post_init__(self):

@@ -59,6 +59,7 @@ class NavCore:
         prm[kernels.P_PROGRESS] = cfg.progress_reward
         prm[kernels.P_SPEED] = cfg.speed_reward
         prm[kernels.P_TIME] = cfg.time_penalty
+        prm[kernels.P_SMOOTH] = cfg.smoothness_penalty
         self.params = prm
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, bool)

@@ -215,9 +215,8 @@ def wrap_angle(a):
 
 # Scalar parameters of the fused step, packed in one float64 array (indices below).
 P_DT, P_VMIN, P_VMAX, P_WMAX, P_COLL, P_GOAL_R, P_R_GOAL, P_R_COLL, P_SHAPE, P_RMAX = range(10)
-P_DSCALE, P_AMIN, P_INC, P_LAYOUT, P_WANDER, P_PROGRESS, P_SPEED, P_TIME, N_PARAMS = range(
-    10, 19
-)
+P_DSCALE, P_AMIN, P_INC, P_LAYOUT, P_WANDER, P_PROGRESS, P_SPEED, P_TIME, P_SMOOTH = range(10, 19)
+N_PARAMS = 19
 
 
 @nb.njit(**_JIT)
@@ -383,6 +382,7 @@ def _step_world(i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_s
     poses[i, 0] = x2
     poses[i, 1] = y2
     poses[i, 2] = wrap_angle(th2)
+    change = (a0 - prev_action[i, 0]) ** 2 + (a1 - prev_action[i, 1]) ** 2
     prev_action[i, 0] = a0
     prev_action[i, 1] = a1
     d_before = goal_distance[i]
@@ -407,6 +407,7 @@ def _step_world(i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_s
         reward[i] = (
             prm[P_SPEED] * v
             - prm[P_TIME]
+            - prm[P_SMOOTH] * change
             - abs(om) / 2.0
             - r3 / 2.0
             + prm[P_PROGRESS] * (d_before - goal_distance[i])
