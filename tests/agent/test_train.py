@@ -98,3 +98,24 @@ def test_a_bad_config_file_is_one_clear_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "batch_size" in err and str(bad) in err and "Traceback" not in err
     assert not (tmp_path / "r").exists()
+
+
+def test_the_best_evaluation_is_kept_loadable_in_best(tmp_path):
+    cfg = TD3Config(hidden=(16, 16), replay_size=5_000, priority_size=5_000, seed=1,
+                    torch_threads=1)  # fmt: skip
+    settings = TrainSettings(scenario="easy", envs=4, episodes=12, learning_starts=200,
+                             eval_every=4, eval_episodes=3, eval_scenarios=(),
+                             checkpoint_every=10**9)  # fmt: skip
+    tr = Trainer(tmp_path / "run", settings, cfg, log=lambda *_: None)
+    result = tr.run()
+    rows = list(csv.DictReader(open(tmp_path / "run" / "eval.csv")))
+    rates = [float(r["success_rate"]) for r in rows]
+    assert len(rates) == 3
+    best = load_checkpoint(tmp_path / "run" / "best")
+    assert best.meta["best_eval"] == result["best_eval"]
+    assert best.meta["best_eval"]["success_rate"] == max(rates)
+    assert best.meta["episodes"] == result["best_eval"]["episode"]
+    assert not best.arrays  # weights and optimizers only: small enough to ship
+    # what it holds is the agent as it was at that evaluation
+    again = run_episodes(best.agent.act, ["easy"], 3, 10_000_000 + best.meta["episodes"], tr.nav)
+    assert summarize(again)["success_rate"] == best.meta["best_eval"]["success_rate"]

@@ -9,6 +9,7 @@ default). The baseline performs as many updates after an episode as the episode 
 A run folder holds ``metrics.csv`` (one row per finished episode), ``eval.csv`` (periodic
 deterministic evaluation on the test scenarios), ``rewards.png`` (the paper's training figure)
 and checkpoints (see :mod:`twinnav.agent.checkpoint`); ``resume=True`` continues from the last one.
+``best/`` holds the agent (no buffers) at its best periodic evaluation on the training scenario.
 """
 
 from __future__ import annotations
@@ -49,6 +50,11 @@ class TrainSettings:
     """Seeds the worlds (seed + i), the agent and every noise generator."""
     utd: float = 1.0
     """Gradient updates per environment step (the baseline: 1)."""
+    greedy_envs: int = 0
+    """Worlds that act without exploration noise, as the policy is evaluated and deployed. Noise
+    breaks the deterministic policy out of the states where it stands or dithers, so those
+    states are rare in the data and the actor never learns to leave them; greedy worlds put them
+    in the buffers."""
     learning_starts: int = 1000
     """Environment steps collected before the first update."""
     eval_every: int = 100
@@ -147,6 +153,22 @@ class Trainer:
         }
         save_checkpoint(self.out, self.agent, self.cfg, meta, extra_arrays=arrays)
 
+    def _save_best(self) -> None:
+        """The agent at its best evaluation so far, in ``best/`` (weights and optimizers, no
+        buffers: what the shipped model is; a TD3 policy's evaluation swings by several points
+        from one evaluation to the next, so the last one need not be the best)."""
+        from twinnav.agent.checkpoint import save_checkpoint
+
+        meta = {
+            "env_steps": self.env_steps,
+            "updates": self.updates,
+            "episodes": self.episodes,
+            "seed": self.s.seed,
+            "nav": self.nav.to_dict(),
+            "best_eval": self.best_eval,
+        }
+        save_checkpoint(self.out / "best", self.agent, self.cfg, meta, keep=1)
+
     # -- the loop ------------------------------------------------------------------------------
 
     def run(self) -> dict:
@@ -190,7 +212,13 @@ class Trainer:
         try:
             while self.episodes < s.episodes:
                 sigma = _sigma(cfg, self.env_steps)
-                actions = self.agent.act(self.obs, noise_sigma=sigma, rng=self.rng)
+                if s.greedy_envs:
+                    noise = self.rng.normal(0.0, sigma, size=(s.envs, 2))
+                    noise[: s.greedy_envs] = 0.0
+                    actions = np.clip(self.agent.act(self.obs) + noise, -1.0, 1.0)
+                    actions = actions.astype(np.float32)
+                else:
+                    actions = self.agent.act(self.obs, noise_sigma=sigma, rng=self.rng)
                 next_obs, reward, term, trunc, info = self.vec.step(actions)
                 real_next = next_obs
                 done = term | trunc
@@ -341,6 +369,7 @@ class Trainer:
                 "wall_s": wall,
                 "success_rate": sr,
             }
+            self._save_best()
         return self.s.target_success is not None and sr >= self.s.target_success
 
 
