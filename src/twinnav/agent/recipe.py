@@ -11,7 +11,11 @@ gives the measurement behind each change:
   in circles at +v/2 a step is worth far more than the +100 goal, and the policies we trained
   collapsed into circling time-outs (docs/TRAINING.md);
 * a potential-based progress reward, 2 per metre of goal distance gained (Ng et al. 1999: it
-  leaves the optimal policy unchanged), which cut the spinning-in-place time-outs.
+  leaves the optimal policy unchanged), which cut the spinning-in-place time-outs;
+* a cost of 0.25 per step and of 0.1 |a_t - a_(t-1)|^2: the remaining time-outs were the robot
+  standing still or dithering on the spot, which cost nothing while time-outs are bootstrapped
+  (71 % -> 88-94 % on fresh 100-episode sets);
+* evaluation on 100 episodes, and the agent of the best one kept in ``best/`` (what is shipped).
 """
 
 from __future__ import annotations
@@ -26,11 +30,11 @@ SHIPPED_SETTINGS = TrainSettings(
     seed=0,
     utd=0.5,
     eval_every=100,
-    eval_episodes=40,
+    eval_episodes=100,
     checkpoint_every=100,
     max_minutes=30.0,
     target_success=0.9,
-    nav={"progress_reward": 2.0},
+    nav={"progress_reward": 2.0, "time_penalty": 0.25, "smoothness_penalty": 0.1},
 )
 
 
