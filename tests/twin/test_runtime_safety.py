@@ -126,8 +126,7 @@ def test_twin_mission_end_to_end_on_the_ideal_profile_reaches_the_goal():
     from twinnav.experiments.missions import load_pretrained, run_mission
 
     pre = load_pretrained()
-    rep = run_mission("test-close", "td3dt", pre, reality="ideal", seed=0,
-                      buffers=(None, None, None))  # fmt: skip
+    rep = run_mission("test-dense", "td3dt", pre, reality="ideal", seed=0)
     assert rep.outcome == "success" and rep.physical_collisions == 0
     assert rep.min_clearance_m >= 0.7
 
@@ -211,3 +210,19 @@ def test_human_assisted_retraining_uses_the_demonstrations_three_ways():
     assert "human path" in starts  # agent episodes began on the human's way ...
     assert all(e["start"] == "halt" for e in result.per_episode if e["human"])  # ... not world 0
     assert agent.bc_decay_updates == settings.demo_bc_updates
+
+
+def test_the_twin_localises_against_the_walls_and_the_baseline_drifts():
+    """Same mission, default reality: the pose driven on, against the simulator's truth."""
+    from twinnav.experiments.missions import load_pretrained, run_mission
+
+    pre = load_pretrained()
+    errors = {}
+    for method, localize in (("td3", True), ("td3dt", False), ("td3dt", True)):
+        st = TwinSettings(localize=localize, max_retrainings=0)  # stop at the first learning halt
+        rep = run_mission("test-gap", method, pre, reality="default", seed=0, settings=st)
+        assert rep.steps > 50  # it drove some metres before it ended
+        errors[method, localize] = rep.max_pose_error_m
+    assert errors["td3dt", True] < 0.05  # localised: a few cm
+    assert errors["td3dt", False] > 2 * errors["td3dt", True]  # raw odometry drifts
+    assert errors["td3", True] > 0.1  # the baseline drives on raw odometry

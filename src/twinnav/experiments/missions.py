@@ -136,6 +136,7 @@ class MissionReport:
     forgetting: list
     trajectory: list
     transitions: list
+    max_pose_error_m: float = float("nan")  # [m] the pose driven on vs the truth (sim robots)
 
     def summary(self) -> str:
         lines = [
@@ -143,7 +144,12 @@ class MissionReport:
             f"{self.outcome.upper()}",
             f"  travel time {self.travel_time_s:.1f} s, mission time {self.mission_time_s:.1f} s "
             f"({self.steps} control steps), min clearance {self.min_clearance_m:.2f} m, "
-            f"physical collisions {self.physical_collisions}",
+            f"physical collisions {self.physical_collisions}"
+            + (
+                f", pose error up to {self.max_pose_error_m:.2f} m"
+                if math.isfinite(self.max_pose_error_m)
+                else ""
+            ),
         ]
         for k, r in enumerate(self.retrainings):
             lines.append(
@@ -271,6 +277,7 @@ def run_mission(
         forgetting,
         res.trajectory,
         res.transitions,
+        res.max_pose_error_m,
     )
 
 

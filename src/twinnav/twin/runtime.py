@@ -64,6 +64,7 @@ class MissionResult:
     human_steps: int
     transitions: list
     trajectory: list[tuple[float, float, float]]  # true poses where known, else odometry
+    max_pose_error_m: float = float("nan")  # [m] pose the twin drove on vs the truth, if known
 
 
 def observation_from_scan(scan: Scan, odom: Odometry, goal, prev_action, cfg: NavConfig):
@@ -284,6 +285,7 @@ class TwinRuntime:
         outcome = "timeout"
         trajectory = []
         min_clear = float("inf")
+        pose_err = 0.0
         collisions = 0
         self.safety.reset_progress(0.0, float("inf"))
         truth = getattr(self.robot, "truth", None)
@@ -291,6 +293,10 @@ class TwinRuntime:
         while steps < s.max_steps:
             t_cycle = time.perf_counter()
             ended = self.cycle()
+            o = self.last_odom  # the odometry driven on (the twin's: localised) vs the truth
+            if truth is not None and o is not None:
+                x, y = truth()["pose"][:2]
+                pose_err = max(pose_err, math.hypot(o.x - x, o.y - y))
             if self.on_cycle is not None:
                 self.on_cycle(self, self.last_verdict)
             if ended is not None:
@@ -328,4 +334,5 @@ class TwinRuntime:
             sum(r["human_steps"] for r in self.retrainings),
             list(self.modes.log),
             trajectory,
+            pose_err if truth is not None else float("nan"),
         )
