@@ -314,7 +314,9 @@ def test_a_long_box_whose_seen_part_slides_is_not_a_moving_obstacle():
     assert track.speed > TrackerConfig().moving_speed  # the filter sees the centre move ...
     assert track.radius > TrackerConfig().moving_max_radius
     assert not track.is_moving  # ... but something that size is not mirrored as moving
-    small = Tracker()
+    small, person = Tracker(), Tracker()
     for i in range(30):  # the same slide on a compact obstacle is motion
         out = small.update([circle_det(5.0, 1.0 + 0.025 * i, 0.3)], i * DT)
-    assert out[0].is_moving
+        # a walker whose few returns were fitted as a small box still moves
+        seen = person.update([box_det(5.0, 1.0 + 0.025 * i, 0.4, 0.3, 0.0)], i * DT)
+    assert out[0].is_moving and seen[0].kind == "box" and seen[0].is_moving

@@ -22,6 +22,9 @@ from twinnav.sim.layout import Layout
 from twinnav.sim.scenario import Box, Circle, MovingCircle, Scenario
 
 PREDICT_HORIZON = 30.0  # [s] a moving track keeps its velocity this long in the twin
+# [m] A moving obstacle is mirrored this much larger: its future is a constant-velocity guess
+# (a walker turns, slows, starts), and the look-ahead and retraining must leave room for that.
+MOVING_MARGIN = 0.15
 
 
 class VirtualTwin:
@@ -92,4 +95,5 @@ def _moving_circle(t, width: float, height: float) -> MovingCircle:
     x, y = t.x, t.y
     tx = min(max(x + t.vx * PREDICT_HORIZON, 0.0), width)
     ty = min(max(y + t.vy * PREDICT_HORIZON, 0.0), height)
-    return MovingCircle(max(t.radius, 0.05), speed, x, y, ((x, y), (tx, ty)), loop=False)
+    radius = max(t.radius, 0.05) + MOVING_MARGIN
+    return MovingCircle(radius, speed, x, y, ((x, y), (tx, ty)), loop=False)

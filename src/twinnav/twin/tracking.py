@@ -92,10 +92,14 @@ class TrackerConfig:
     its own 1-sigma velocity uncertainty, which is large for a young track."""
 
     moving_max_radius: float = 1.0
-    """[m] Largest radius a moving track may have, and only a circle track may move. What moves
-    among robots is compact and shows the lidar an arc (people, robots); a flat face -- a wall
-    stub, a long box -- only *seems* to move, its centre sliding as more of it comes into view,
-    and mirrored as a moving circle of its half length it would swallow the robot."""
+    """[m] Largest radius a moving circle track may have. What moves among robots is compact
+    (people, robots); an extended obstacle -- a wall stub, a long box -- only *seems* to move,
+    its centre sliding as more of it comes into view, and mirrored as a moving circle of its
+    half length it would swallow the robot."""
+
+    moving_max_box_radius: float = 0.5
+    """[m] The same for a box track (circumradius): a person seen as a few returns may be fitted
+    as a small box and must still move; a face longer than about 1 m may not."""
 
     moving_min_hits: int = 8
     """Hits before ``is_moving`` may be true: a new track's velocity comes from differencing a
@@ -322,8 +326,7 @@ class _State:
             confirmed=confirmed,
             is_moving=confirmed
             and self.hits >= cfg.moving_min_hits
-            and kind == "circle"
-            and radius <= cfg.moving_max_radius
+            and radius <= (cfg.moving_max_radius if kind == "circle" else cfg.moving_max_box_radius)
             and speed > max(cfg.moving_speed, math.sqrt(max(self.p11, 0.0))),
             first_seen=self.first_seen,
             last_seen=self.last_seen,
