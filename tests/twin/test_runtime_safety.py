@@ -226,3 +226,23 @@ def test_the_twin_localises_against_the_walls_and_the_baseline_drifts():
     assert errors["td3dt", True] < 0.05  # localised: a few cm
     assert errors["td3dt", False] > 2 * errors["td3dt", True]  # raw odometry drifts
     assert errors["td3", True] > 0.1  # the baseline drives on raw odometry
+
+
+def test_retraining_from_inside_a_mirrored_obstacle_stops_at_once():
+    from twinnav.agent.config import TD3Config
+    from twinnav.agent.td3 import TD3
+    from twinnav.envs.core import NavCore
+    from twinnav.experiments.missions import rehearsal_buffers
+    from twinnav.sim.layout import Layout
+    from twinnav.sim.scenario import Circle, Scenario
+    from twinnav.twin.retrain import Retrainer
+
+    agent = TD3(24, 2, TD3Config(hidden=(16, 16), replay_size=2000, priority_size=2000))
+    robot, goal = (3.0, 4.0, 0.0), (8.0, 4.0)
+    core = NavCore(Scenario("inside", 10.0, 8.0, robot, goal), 1)
+    core.reset(0, Layout((Circle(3.8, 4.0, 0.3),), (), (), robot, goal))  # 0.5 m: under 0.7
+    assert core.clearance[0] < core.config.collision_distance
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200))
+    result = r.run(core)
+    assert not result.success and result.episodes == 0 and result.updates == 0
+    assert "inside the collision distance" in result.reason

@@ -7,7 +7,10 @@ whole -- the twin's world, the agent (weights and optimizers) and its buffers --
 stops there. Then a copy of it retrains as TD3DT (no human) and another copy with the scripted
 operator (hitl), each with the same seed and budget (60 s wall clock). Reported: every paired
 halt-to-resume time (a retraining that runs out of budget counts its full budget), the medians
-of each method and their ratio (``speedup``), and how often each validated.
+of each method and their ratio (``speedup``), and how often each validated. A halt at which the
+twin's robot is already inside the collision distance of a mirrored obstacle (a perception
+artefact: the physical robot has not collided) cannot be retrained -- every episode would end at
+its first step -- and is listed apart (``halt_inside_obstacle``), not timed.
 
 It also reports how far the retrained policy's actions stay from the human's on the states the
 human demonstrated (0 would be a copy: the paper's "does not overly focus on human-like
@@ -34,7 +37,8 @@ def capture_halt(scenario, pre, seed: int, reality: str = "default"):
     """The first halt of a td3dt mission that needs learning, or None if it has none.
 
     Returns a dict: ``snapshot`` (the twin's world), ``scenario``, ``nav``, ``time_s`` (mission
-    time of the halt), ``reason`` and ``state`` = (agent, sampler, replay, priority) as they were.
+    time of the halt), ``reason``, ``clearance_m`` (the twin robot's clearance there) and ``state``
+    = (agent, sampler, replay, priority) as they were.
     """
     from twinnav.experiments.missions import run_mission
 
@@ -55,6 +59,7 @@ def capture_halt(scenario, pre, seed: int, reality: str = "default"):
                 nav=source.config,
                 time_s=rt.clock,
                 reason=rt.modes.reason,
+                clearance_m=float(source.clearance[0]),
                 state=copy.deepcopy((r.agent, r.sampler, r.replay, r.priority)),
             )
             raise _Captured
@@ -93,6 +98,7 @@ def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=Non
     human_steps = []
     gaps = []  # (before, after) mean |pi(s) - a_human| on the demonstrated states
     no_halt = []
+    inside = []
     for sc in scenarios:
         for seed in range(seeds):
             halt = capture_halt(sc, pre, seed, reality)
@@ -101,6 +107,11 @@ def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=Non
                 log(f"{sc:12s} seed {seed}: no halt that needed learning")
                 continue
             row = {"scenario": sc, "seed": seed, "halt_time_s": round(halt["time_s"], 2)}
+            if halt["clearance_m"] < halt["nav"].collision_distance:
+                # nothing to learn from there (each episode would collide at once): counted apart
+                inside.append(f"{sc}/{seed}")
+                log(f"{sc:12s} seed {seed}: halt with the twin's robot inside an obstacle")
+                continue
             for method in ("td3dt", "hitl"):
                 res = retrain_from(halt, method, seed)
                 times[method].append(res.seconds)
@@ -136,6 +147,7 @@ def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=Non
         "speedup": (med["td3dt"] / med["hitl"]) if med["hitl"] and med["td3dt"] else None,
         "halts": len(pairs),
         "no_learning_halt": no_halt,
+        "halt_inside_obstacle": inside,
         "hitl_validated": sum(validated["hitl"]),
         "td3dt_validated": sum(validated["td3dt"]),
         "human_steps_per_retraining": human_steps,

@@ -133,6 +133,17 @@ class Retrainer:
                 vsteps,
                 "the policy already reaches the goal from here",
             )
+        if float(source.clearance[0]) < source.config.collision_distance:
+            # every episode from here would end at its first step: nothing can be learnt
+            return RetrainResult(
+                False,
+                0,
+                0,
+                time.perf_counter() - t0,
+                0,
+                vsteps,
+                "the twin's robot is inside the collision distance of a mirrored obstacle",
+            )
         if human is not None and s.demo_bc_weight > 0 and hasattr(self.agent, "start_bc_schedule"):
             # the decay counts from now: a pre-trained agent's update counter is far past it
             self.agent.start_bc_schedule(s.demo_bc_weight, s.demo_bc_updates)
