@@ -97,7 +97,8 @@ class MissionRecorder:
             labels=[
                 f"method {rt.s.method}",
                 "grey: physical robot (truth)",
-                "blue: virtual robot (odometry)",
+                "blue: virtual robot (odometry"
+                + (", localised)" if rt.localizer is not None else ")"),
             ],
         )
         return draw(f, scale=24)
