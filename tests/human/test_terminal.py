@@ -13,6 +13,7 @@ import os
 import pty
 import re
 import select
+import signal
 import struct
 import subprocess
 import sys
@@ -42,6 +43,9 @@ class PtyChild:
             stdout=self.slave,
             stderr=self.slave,
             start_new_session=True,
+            # as in a user's terminal: a shell's background job (a CI runner, `cmd &`) inherits
+            # SIGINT ignored, and Python then installs no KeyboardInterrupt handler at all
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         self.out = ""
 

@@ -437,7 +437,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     finally:
         teleop.stop()
-    return 0
+    # Ctrl-C ended teleop but its signal had not reached this thread yet (a loaded machine)
+    return 130 if teleop.end_reason == "interrupt" else 0
 
 
 if __name__ == "__main__":
