@@ -27,7 +27,6 @@ import numpy as np
 
 from twinnav.envs.config import NavConfig
 from twinnav.robots.base import Odometry, Robot, Scan
-from twinnav.twin.consistency import contradicted
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
 from twinnav.twin.modes import Mode, ModeMachine
@@ -203,11 +202,8 @@ class TwinRuntime:
             self._forward(action)
             return None
         # obstacles placed from where the robot was when the scan was taken (it arrives late)
-        then = odom_at(odom, float(scan.stamp))
-        detections = self.perception.detect(scan, then)
+        detections = self.perception.detect(scan, odom_at(odom, float(scan.stamp)))
         tracks = self.tracker.update(detections, scan.stamp)
-        seen_through = contradicted(tracks, scan, (then.x, then.y, then.yaw))
-        tracks = [t for t, phantom in zip(tracks, seen_through, strict=True) if not phantom]
         self.twin.mirror(tracks, odom, self.prev_action)
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, self.s.control_dt)
         self.last_verdict = verdict
