@@ -102,6 +102,28 @@ class _Transitions:
             mine[stop:] = 0
 
 
+def _batch(
+    data: _Transitions,
+    slots: np.ndarray,
+    weights: np.ndarray,
+    indices: np.ndarray,
+    from_priority: bool,
+) -> Batch:
+    """The transitions at ``slots`` as a :class:`Batch` (weights float32, indices int64)."""
+    obs, action, reward, next_obs, done, is_demo = data.gather(slots)
+    return Batch(
+        obs,
+        action,
+        reward,
+        next_obs,
+        done,
+        weights=np.asarray(weights, dtype=np.float32),
+        indices=np.asarray(indices, dtype=np.int64),
+        is_demo=is_demo,
+        from_priority=np.full(slots.shape[0], from_priority, dtype=bool),
+    )
+
+
 def _as_rows(
     obs: ArrayLike,
     action: ArrayLike,
@@ -253,18 +275,7 @@ class ReplayBuffer:
         if self._size == 0:
             raise ValueError("cannot sample from an empty ReplayBuffer")
         slots = rng.integers(0, self._size, size=batch_size, dtype=np.int64)
-        obs, action, reward, next_obs, done, is_demo = self._data.gather(slots)
-        return Batch(
-            obs,
-            action,
-            reward,
-            next_obs,
-            done,
-            weights=np.ones(batch_size, dtype=np.float32),
-            indices=np.full(batch_size, -1, dtype=np.int64),
-            is_demo=is_demo,
-            from_priority=np.zeros(batch_size, dtype=bool),
-        )
+        return _batch(self._data, slots, np.ones(batch_size), np.full(batch_size, -1), False)
 
     _SCALARS = ("version", "capacity", "ptr", "size")
 
@@ -475,18 +486,7 @@ class PrioritizedBuffer:
             # Stored slots are [0, num_demos) and [demo_capacity, demo_capacity + num_agent).
             slots = np.where(k < self._num_demos, k, k - self._num_demos + self.demo_capacity)
             weights = np.ones(batch_size)
-        obs, action, reward, next_obs, done, is_demo = self._data.gather(slots)
-        return Batch(
-            obs,
-            action,
-            reward,
-            next_obs,
-            done,
-            weights=weights.astype(np.float32),
-            indices=slots,
-            is_demo=is_demo,
-            from_priority=np.ones(batch_size, dtype=bool),
-        )
+        return _batch(self._data, slots, weights, slots, True)
 
     def sample_demos(self, batch_size: int, rng: np.random.Generator) -> Batch:
         """``batch_size`` demonstration rows drawn uniformly (with replacement), weights 1.
@@ -497,18 +497,7 @@ class PrioritizedBuffer:
         if self._num_demos == 0:
             raise ValueError("cannot sample demonstrations: none stored")
         slots = rng.integers(0, self._num_demos, size=batch_size, dtype=np.int64)
-        obs, action, reward, next_obs, done, is_demo = self._data.gather(slots)
-        return Batch(
-            obs,
-            action,
-            reward,
-            next_obs,
-            done,
-            weights=np.ones(batch_size, dtype=np.float32),
-            indices=slots,
-            is_demo=is_demo,
-            from_priority=np.ones(batch_size, dtype=bool),
-        )
+        return _batch(self._data, slots, np.ones(batch_size), slots, True)
 
     def update_priorities(self, indices: ArrayLike, td_errors: ArrayLike) -> None:
         """Set ``p_i`` from the TD errors of slots ``indices`` (e.g. ``Batch.indices``).
