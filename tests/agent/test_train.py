@@ -119,3 +119,25 @@ def test_the_best_evaluation_is_kept_loadable_in_best(tmp_path):
     # what it holds is the agent as it was at that evaluation
     again = run_episodes(best.agent.act, ["easy"], 3, 10_000_000 + best.meta["episodes"], tr.nav)
     assert summarize(again)["success_rate"] == best.meta["best_eval"]["success_rate"]
+
+
+def test_greedy_worlds_store_the_policy_s_own_action(tmp_path):
+    import numpy as np
+    import pytest
+
+    cfg = TD3Config(hidden=(16, 16), replay_size=5_000, priority_size=5_000, seed=4,
+                    torch_threads=1)  # fmt: skip
+    settings = TrainSettings(scenario="easy", envs=2, greedy_envs=1, episodes=2,
+                             learning_starts=10**9, eval_every=0,
+                             checkpoint_every=10**9)  # fmt: skip
+    tr = Trainer(tmp_path / "run", settings, cfg, log=lambda *_: None)
+    tr.run()  # no updates: the actor is the initial one throughout
+    n = len(tr.replay)
+    rows = tr.replay.state_dict()
+    obs, action = rows["obs"][:n], rows["action"][:n]
+    # each step adds world 0's row, then world 1's
+    greedy, noisy = slice(0, n, 2), slice(1, n, 2)
+    np.testing.assert_allclose(action[greedy], tr.agent.act(obs[greedy]), atol=1e-6)
+    assert np.abs(action[noisy] - tr.agent.act(obs[noisy])).mean() > 0.1
+    with pytest.raises(ValueError, match="greedy_envs"):
+        Trainer(tmp_path / "bad", TrainSettings(envs=2, greedy_envs=3), cfg)

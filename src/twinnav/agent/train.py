@@ -84,6 +84,11 @@ class Trainer:
     ):
         self.out = Path(out)
         self.s = settings
+        if not 0 <= settings.greedy_envs <= settings.envs:
+            raise ValueError(
+                f"greedy_envs must be in [0, envs] = [0, {settings.envs}], "
+                f"got {settings.greedy_envs}"
+            )
         self.cfg = config
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
         self.nav = NavConfig.from_dict(settings.nav)
