@@ -246,3 +246,32 @@ def test_retraining_from_inside_a_mirrored_obstacle_stops_at_once():
     result = r.run(core)
     assert not result.success and result.episodes == 0 and result.updates == 0
     assert "inside the collision distance" in result.reason
+
+
+def test_clearance_floor_keeps_the_margin_but_lets_a_close_robot_drive_away():
+    from twinnav.twin.safety import ClearanceFloor
+
+    far = ClearanceFloor(2.0, 0.8)
+    assert all(far.ok(c) for c in (1.5, 1.0, 0.81, 0.79)) and not far.ok(0.75)
+    near = ClearanceFloor(0.74, 0.8)  # starts inside the margin band
+    assert near.ok(0.74) and near.ok(0.73) and near.ok(0.78)  # wobble, then away
+    assert not near.ok(0.74)  # having got to 0.78, it may not come back under it
+    assert near.ok(0.9) and near.ok(0.79) and not near.ok(0.77)  # beyond: the limit again
+
+
+def test_the_look_ahead_margin_flags_a_pass_closer_than_the_collision_distance_plus_margin():
+    from twinnav.envs.core import NavCore
+    from twinnav.sim.layout import Layout
+    from twinnav.sim.scenario import Circle, Scenario
+    from twinnav.twin.safety import lookahead
+
+    robot, goal = (2.0, 4.0, 0.0), (9.0, 4.0)
+    core = NavCore(Scenario("pass", 12.0, 8.0, robot, goal), 1)
+    # straight ahead the robot's centre passes 1.05 m from the circle's centre: 0.75 m clearance
+    core.reset(0, Layout((Circle(3.0, 5.05, 0.3),), (), (), robot, goal))
+    straight = FixedPolicy(1.0, 0.0)
+    plain = lookahead(core, straight.act, 15)
+    assert plain.risk is None and 0.7 < plain.predicted_min_clearance < 0.8
+    with_margin = lookahead(core, straight.act, 15, margin=0.1)
+    assert with_margin.risk is not None and "predicted collision" in with_margin.risk
+    np.testing.assert_allclose(core.poses[0], robot)  # restored

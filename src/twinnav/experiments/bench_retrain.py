@@ -79,12 +79,14 @@ def retrain_from(halt: dict, method: str, seed: int, settings=None):
     from twinnav.envs.core import NavCore
     from twinnav.experiments.commands import _human
     from twinnav.twin.retrain import Retrainer
+    from twinnav.twin.safety import SafetySettings
 
     agent, sampler, replay, priority = copy.deepcopy(halt["state"])
     source = NavCore(halt["scenario"], 1, halt["nav"])
     source.restore(0, halt["snapshot"])
     human = _human(method, "scripted", halt["scenario"], seed)
-    retrainer = Retrainer(agent, sampler, replay, priority, settings, seed)
+    # validation keeps the safety check's margin, as in a mission
+    retrainer = Retrainer(agent, sampler, replay, priority, settings, seed, SafetySettings().margin)
     return retrainer.run(source, human=human)
 
 

@@ -32,6 +32,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from twinnav.envs.core import NavCore
+from twinnav.twin.safety import ClearanceFloor
 
 
 @runtime_checkable
@@ -90,8 +91,10 @@ class Retrainer:
         priority,
         settings: RetrainSettings | None = None,
         seed: int = 0,
+        margin: float = 0.0,
     ):
         self.agent = agent
+        self.margin = float(margin)  # [m] validation keeps this beyond the collision distance
         self.sampler = sampler
         self.replay = replay
         self.priority = priority
@@ -101,13 +104,21 @@ class Retrainer:
         self._starts: list[str] = []
 
     def validate(self, source: NavCore, snap: dict) -> tuple[bool, int]:
-        """Deterministic rollout from the snapshot: (reached the goal, steps)."""
+        """Deterministic rollout from the snapshot: (reached the goal, steps).
+
+        With a ``margin`` the rollout must also keep that much beyond the collision distance, as
+        the safety check's look-ahead will demand of it once the robot moves again.
+        """
         core = NavCore(source.scenarios[0], 1, source.config)
         core.restore(0, snap)
         core.steps[0] = 0
         core.max_steps[0] = self.s.episode_steps * 2
+        limit = core.config.collision_distance + self.margin
+        floor = ClearanceFloor(float(core.clearance[0]), limit)
         for k in range(int(core.max_steps[0])):
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
+            if self.margin > 0.0 and not reached[0] and not floor.ok(float(core.clearance[0])):
+                return False, k + 1
             if term[0] or trunc[0]:
                 return bool(reached[0]), k + 1
         return False, int(core.max_steps[0])

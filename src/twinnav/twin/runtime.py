@@ -127,7 +127,9 @@ class TwinRuntime:
             if buffers is None:
                 raise ValueError("twin retraining needs the replay and priority buffers")
             sampler, replay, priority = buffers
-            self.retrainer = Retrainer(agent, sampler, replay, priority, self.s.retrain, seed)
+            self.retrainer = Retrainer(
+                agent, sampler, replay, priority, self.s.retrain, seed, self.s.safety.margin
+            )
         self.on_cycle = on_cycle
         # the TD3 baseline drives on raw odometry; the twin localises against its known walls
         self.localizer = (

@@ -3,7 +3,8 @@
 Risk is any of (the paper's, made concrete):
 
 * **predicted collision**: the twin rolled forward over ``horizon_s`` with the policy's own actions
-  and the moving obstacles advanced at their tracked velocity comes within the collision distance;
+  and the moving obstacles advanced at their tracked velocity comes within the collision distance
+  plus ``margin`` (the mirrored world is a few cm off the real one: fits, tracking, latency);
 * **clearance** under ``retrain_clearance`` (1.0 m, the paper's retraining threshold). After a
   retraining has validated a way out from there, this rule stays quiet until the clearance has
   risen back above the threshold plus ``rearm_margin``, so the robot can leave the tight spot the
@@ -30,6 +31,7 @@ class SafetySettings:
     no_progress_s: float = 20.0  # [s]
     progress_m: float = 0.5  # [m]
     stale_after_s: float = 0.3  # [s]
+    margin: float = 0.1  # [m] look-ahead keeps this much beyond the collision distance
 
 
 @dataclass
@@ -71,7 +73,7 @@ class SafetyCheck:
         distance = float(core.goal_distance[0])
         if clearance > s.retrain_clearance + s.rearm_margin:
             self.clearance_armed = True
-        verdict = lookahead(core, policy, max(1, int(round(s.horizon_s / dt))))
+        verdict = lookahead(core, policy, max(1, int(round(s.horizon_s / dt))), s.margin)
         if verdict.risk is not None:
             return verdict
         if self.clearance_armed and clearance < s.retrain_clearance:
@@ -84,8 +86,30 @@ class SafetyCheck:
         return verdict
 
 
-def lookahead(core: NavCore, policy, steps: int) -> Verdict:
-    """Roll world 0 forward ``steps`` steps with the policy, then restore it exactly."""
+class ClearanceFloor:
+    """The clearance a rollout must keep: ``limit`` (collision distance plus margin), or, for a
+    rollout that starts closer than that, no closer than it has been since -- so a robot that is
+    already near an obstacle may drive away from it. ``slack`` absorbs a few mm of wobble while
+    it follows a contour."""
+
+    def __init__(self, start: float, limit: float, slack: float = 0.02):
+        self.limit, self.slack = limit, slack
+        self.floor = min(limit, start)
+
+    def ok(self, clearance: float) -> bool:
+        if clearance < self.floor - self.slack:
+            return False
+        self.floor = min(self.limit, max(self.floor, clearance))
+        return True
+
+
+def lookahead(core: NavCore, policy, steps: int, margin: float = 0.0) -> Verdict:
+    """Roll world 0 forward ``steps`` steps with the policy, then restore it exactly.
+
+    A step that collides, or breaks the :class:`ClearanceFloor` of the collision distance plus
+    ``margin``, is a risk.
+    """
+    floor = ClearanceFloor(float(core.clearance[0]), core.config.collision_distance + margin)
     snap = core.snapshot(0)
     path = []
     min_clear = float(core.clearance[0])
@@ -97,7 +121,7 @@ def lookahead(core: NavCore, policy, steps: int) -> Verdict:
             _, _, term, _, collided, got = core.step(action)
             path.append((float(core.poses[0, 0]), float(core.poses[0, 1])))
             min_clear = min(min_clear, float(core.clearance[0]))
-            if collided[0]:
+            if collided[0] or (margin > 0.0 and not got[0] and not floor.ok(core.clearance[0])):
                 risk = f"predicted collision in {(k + 1) * core.config.dt:.1f} s"
                 break
             if got[0]:
