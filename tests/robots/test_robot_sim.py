@@ -41,7 +41,6 @@ from twinnav.robots.ros2.config import (  # noqa: E402
     Ros2Config,
     dds_topic,
     domain_id_for_process,
-    write_dds_config,
 )
 from twinnav.robots.ros2.link import Ros2Robot  # noqa: E402
 from twinnav.twin.runtime import TwinRuntime, TwinSettings  # noqa: E402
@@ -57,18 +56,6 @@ NS_SHARED = "/t_robot_sim_shared"
 
 
 # -- fixtures and helpers --------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def dds_uri(tmp_path_factory):
-    uri = write_dds_config(tmp_path_factory.mktemp("dds") / "cyclonedds.xml")
-    previous = os.environ.get("CYCLONEDDS_URI")
-    os.environ["CYCLONEDDS_URI"] = uri  # read by Cyclone when this domain is first created
-    yield uri
-    if previous is None:
-        os.environ.pop("CYCLONEDDS_URI", None)
-    else:
-        os.environ["CYCLONEDDS_URI"] = previous
 
 
 class RobotSim:

@@ -38,7 +38,6 @@ from twinnav.robots.ros2.config import (  # noqa: E402
     Ros2Config,
     dds_topic,
     domain_id_for_process,
-    write_dds_config,
 )
 from twinnav.robots.ros2.link import (  # noqa: E402
     DropLog,
@@ -52,18 +51,6 @@ TIMEOUT = 5.0  # [s] generous bound for anything that should take milliseconds
 
 
 # -- fixtures and helpers --------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def dds_uri(tmp_path_factory):
-    uri = write_dds_config(tmp_path_factory.mktemp("dds") / "cyclonedds.xml")
-    previous = os.environ.get("CYCLONEDDS_URI")
-    os.environ["CYCLONEDDS_URI"] = uri  # read by Cyclone when this domain is first created
-    yield uri
-    if previous is None:
-        os.environ.pop("CYCLONEDDS_URI", None)
-    else:
-        os.environ["CYCLONEDDS_URI"] = previous
 
 
 @pytest.fixture

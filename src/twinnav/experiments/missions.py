@@ -207,9 +207,10 @@ def run_mission(
     st = settings or TwinSettings()
     st = TwinSettings(**{**st.__dict__, "method": method, "max_steps": sc.max_steps})
     if method != "td3" and buffers is None:
-        # a copy: retraining writes to the buffers, and every mission starts from the same ones
-        buffers = copy.deepcopy(pre.buffers) if pre.buffers else None
-        buffers = buffers or rehearsal_buffers(agent, pre.nav, seed=seed)
+        if pre.buffers:  # a copy: retraining writes to them, and every mission starts the same
+            buffers = copy.deepcopy(pre.buffers)
+        else:
+            buffers = rehearsal_buffers(agent, pre.nav, seed=seed)
     if robot == "sim":
         phys = SimulatedRobot(sc, reality, seed=seed, config=pre.nav)
     elif robot == "irsim":
