@@ -37,7 +37,7 @@ otherwise                                          ``f``
 
 Like a careful person it does not press a key that would drive into something: it imagines the
 key's motion for its reaction delay plus 0.3 s and, if that would bring the clearance under the
-collision distance plus 5 cm (or under the present clearance, when already closer), it turns in
+collision distance plus 15 cm (or under the present clearance, when already closer), it turns in
 place towards the path instead (a round robot turning on the spot cannot collide), or backs out
 when the path is straight ahead.
 """
@@ -63,7 +63,8 @@ BACK_OUT_CLEARANCE = 0.8  # [m] something this close in front -> reverse (b / d 
 HAND_BACK_CLEARANCE = 1.5  # [m] clear of the tight spot when every obstacle is farther than this
 HAND_BACK_HEADING = math.radians(30.0)  # [rad] ...and the heading points along the path
 GOAL_REACHED = 0.5  # [m] standing on the goal: nothing left to help with (NavConfig.goal_radius)
-SAFETY_MARGIN = 0.05  # [m] a key may not take the clearance below collision distance + this
+SAFETY_MARGIN = 0.15  # [m] a key may not take the clearance below collision distance + this
+# (the twin's safety check keeps collision distance + 0.1 m: a person watching it keeps more)
 PREVIEW = 0.3  # [s] how far past its reaction delay the operator imagines a key's motion
 PREVIEW_STEP = 0.05  # [s] sampling of that imagined motion (0.025 m at 0.5 m/s)
 AHEAD_PROBE = 0.1  # [m] probe distance ahead, to tell what lies in front

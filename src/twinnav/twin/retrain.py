@@ -102,6 +102,7 @@ class Retrainer:
         self.rng = np.random.default_rng(seed)
         self._demo_starts: list[dict] = []  # twin states the human drove through (this run)
         self._starts: list[str] = []
+        self._floors: list[ClearanceFloor] = []  # per world: the clearance its episode must keep
 
     def validate(self, source: NavCore, snap: dict) -> tuple[bool, int]:
         """Deterministic rollout from the snapshot: (reached the goal, steps).
@@ -158,16 +159,24 @@ class Retrainer:
         if human is not None and s.demo_bc_weight > 0 and hasattr(self.agent, "start_bc_schedule"):
             # the decay counts from now: a pre-trained agent's update counter is far past it
             self.agent.start_bc_schedule(s.demo_bc_weight, s.demo_bc_updates)
-        n = s.worlds
+        # World 0 is the human's when there is one, an extra world beside the ``worlds`` agent
+        # worlds: the agent's own episodes, updates and validations go on as in TD3DT, and the
+        # human's transitions come on top (their episodes do not count towards validation).
+        h = 1 if human is not None else 0
+        n = s.worlds + h
         core = NavCore([source.scenarios[0]] * n, n, source.config)
-        self._starts = ["halt"] * n  # where each world's present episode began
+        self._starts = []  # per world: where its present episode began
+        self._floors = []
         for i in range(n):
             self._restart(core, i, snap)
+        live = np.ones(n, bool)  # worlds whose transitions count
         episodes = updates = human_total = 0
         episode_id = np.arange(n)
         next_episode = n
-        human_left = s.human_steps if human is not None and s.human_episodes > 0 else 0
-        human_episode = 0
+        human_left = s.human_steps if h and s.human_episodes > 0 else 0
+        human_done = 0  # human episodes finished
+        if h and s.human_episodes <= 0 and not getattr(human, "realtime", False):
+            live[0] = False  # a scripted operator with no episodes to assist
         demos = []  # (state, human action, the policy's own action then)
         self._demo_starts = []
         realtime = bool(getattr(human, "realtime", False))
@@ -178,13 +187,15 @@ class Retrainer:
         per_episode = []
         returns = np.zeros(n)
         reason = "budget exhausted"
+        shown = 0  # the world the status shows: the human's while they may drive
         while True:
             obs = core.obs.copy()
             actions = self.agent.act(obs, noise_sigma=s.noise, rng=self.rng)
             actions = np.asarray(actions, dtype=np.float32).reshape(n, 2)
             demo = np.zeros(n, bool)
-            in_window = human_left > 0 and episode_id[0] == human_episode
-            if human is not None and (in_window or (realtime and human.engaged)):
+            in_window = h and live[0] and human_left > 0
+            shown = 0 if h and live[0] else h
+            if h and live[0] and (in_window or (realtime and human.engaged)):
                 # a person needs the robot's own pace; the scripted stand-in runs on sim time
                 if realtime:
                     time.sleep(max(0.0, last_human + core.config.dt - time.monotonic()))
@@ -201,46 +212,54 @@ class Retrainer:
                     if human_total > 1:  # the first one is the halt itself
                         self._demo_starts.append(core.snapshot(0))
             next_obs, reward, term, trunc, collided, reached = core.step(actions)
+            if self.margin > 0.0:
+                term, collided, reward = self._floor_breaks(core, term, collided, reached, reward)
             sim_time += core.config.dt
             returns += reward
-            real_next = next_obs.copy()
-            tr = (obs, actions, reward.astype(np.float32), real_next, term.astype(np.float32))
+            tr = (obs, actions, reward.astype(np.float32), next_obs.copy(), term.astype(np.float32))
+            if not live.all():
+                tr, demo = tuple(x[live] for x in tr), demo[live]
             self.replay.add(*tr, is_demo=demo)
             agent_rows = ~demo
             if agent_rows.any():
                 self.priority.add(*(x[agent_rows] for x in tr))
             if demo.any() and getattr(self.priority, "demo_capacity", 0) > 0:
                 self.priority.add(*(x[demo] for x in tr), is_demo=True)
-            credit += s.utd * n
+            credit += s.utd * s.worlds  # the same updates per step as without a human
             while credit >= 1.0:
                 batch = self._sample()
                 info = self.agent.update(batch)
                 self.sampler.update_priorities(batch, info["td_errors"])
                 updates += 1
                 credit -= 1.0
-            for i in np.flatnonzero(term | trunc):
-                episodes += 1
+            check = False
+            for i in np.flatnonzero((term | trunc) & live):
                 outcome = "success" if reached[i] else "collision" if collided[i] else "timeout"
+                is_human = bool(i < h)
                 per_episode.append(
                     {
                         "episode": int(episode_id[i]),
                         "outcome": outcome,
                         "return": float(returns[i]),
                         "start": self._starts[i],
-                        "human": bool(
-                            i == 0 and episode_id[0] == human_episode and human is not None
-                        ),
+                        "human": is_human,
                     }
                 )
-                if i == 0 and episode_id[0] == human_episode and human is not None:
-                    human_episode = next_episode if human_episode + 1 < s.human_episodes else -1
-                    human_left = s.human_steps if human_episode >= 0 else 0
                 episode_id[i] = next_episode
                 next_episode += 1
                 returns[i] = 0.0
-                self._restart(core, int(i), snap, from_demo=i != 0)
+                if is_human:
+                    # what the human showed is in the buffers now: see whether it was enough
+                    check = True
+                    human_done += 1
+                    human_left = s.human_steps if human_done < s.human_episodes else 0
+                    live[0] = human_left > 0 or realtime
+                    self._restart(core, 0, snap)
+                    continue
+                episodes += 1
+                self._restart(core, int(i), snap, from_demo=True)
                 if on_status is not None:
-                    st = _status(core, sim_time, episodes, "agent")
+                    st = _status(core, sim_time, episodes, "agent", shown)
                     st.update(
                         episodes=episodes,
                         last_outcome=outcome,
@@ -250,8 +269,9 @@ class Retrainer:
                         updates=updates,
                     )
                     on_status(st)
-            if episodes >= next_validation:
-                next_validation += s.validate_every
+            if episodes >= next_validation or check:
+                if episodes >= next_validation:
+                    next_validation += s.validate_every
                 ok, vsteps = self.validate(source, snap)
                 if ok:
                     reason = "validated"
@@ -285,6 +305,24 @@ class Retrainer:
             gap_after,
         )
 
+    def _floor_breaks(self, core, term, collided, reached, reward):
+        """End an episode that breaks its :class:`ClearanceFloor` as a collision.
+
+        The safety check's look-ahead halts a policy that comes closer than the collision
+        distance plus ``margin``, and the validation fails it; training against the bare
+        collision distance would teach a way that is then refused. So the retraining episodes
+        keep the same floor: breaking it ends the episode with the collision reward.
+        """
+        broken = np.zeros_like(term)
+        for i in range(term.size):
+            if not (term[i] or reached[i]) and not self._floors[i].ok(float(core.clearance[i])):
+                broken[i] = True
+        if not broken.any():
+            return term, collided, reward
+        reward = reward.copy()
+        reward[broken] = core.config.collision_reward
+        return term | broken, collided | broken, reward
+
     def _sample(self):
         """One update batch; a ``demo_fraction`` share of demonstrations once there are some."""
         size = self.agent.config.batch_size
@@ -296,17 +334,24 @@ class Retrainer:
         """World i back to the halt -- or, for a ``demo_resets`` share of the agent's episodes
         once a human has driven, to a random state along the human's way."""
         starts = self._demo_starts
-        self._starts[i] = "halt"
+        begins = "halt"
         if from_demo and starts and self.rng.random() < self.s.demo_resets:
             snap = starts[int(self.rng.integers(len(starts)))]
-            self._starts[i] = "human path"
+            begins = "human path"
         core.restore(i, snap)
         core.steps[i] = 0
         core.max_steps[i] = self.s.episode_steps
+        limit = core.config.collision_distance + self.margin
+        floor = ClearanceFloor(float(core.clearance[i]), limit)
+        if i < len(self._floors):
+            self._floors[i], self._starts[i] = floor, begins
+        else:
+            self._floors.append(floor)
+            self._starts.append(begins)
 
 
-def _status(core: NavCore, t: float, episode: int, driver: str) -> dict:
-    static, boxes, moving = core.world.obstacles(0)
+def _status(core: NavCore, t: float, episode: int, driver: str, i: int = 0) -> dict:
+    static, boxes, moving = core.world.obstacles(i)
     return {
         "time": t,
         "episode": episode,

@@ -1,0 +1,107 @@
+"""Retraining in the twin: episodes keep the safety check's floor; the human drives a world of
+their own, on top of the agent's."""
+
+import numpy as np
+
+from twinnav.agent.config import TD3Config
+from twinnav.agent.td3 import TD3
+from twinnav.envs.config import NavConfig
+from twinnav.envs.core import NavCore
+from twinnav.experiments.missions import rehearsal_buffers
+from twinnav.human.operators import ScriptedHuman
+from twinnav.sim.layout import Layout
+from twinnav.sim.scenario import Box, Scenario, load_scenario
+from twinnav.twin.retrain import Retrainer, RetrainSettings
+
+
+def _small_agent():
+    return TD3(24, 2, TD3Config(hidden=(32, 32), replay_size=5000, priority_size=5000,
+                                torch_threads=1))
+
+
+def _wall_ahead(n: int):
+    """n worlds: a robot 1.2 m (centre to face) in front of a wall, facing it."""
+    robot, goal = (3.8, 4.0, 0.0), (8.0, 4.0)
+    sc = Scenario("wall", 10.0, 8.0, robot, goal)
+    core = NavCore([sc] * n, n, NavConfig())
+    for i in range(n):
+        core.reset(i, Layout((), (Box(5.2, 4.0, 0.4, 3.0, 0.0),), (), robot, goal))
+    return core
+
+
+def test_a_retraining_episode_that_breaks_the_clearance_floor_ends_as_a_collision():
+    """With the look-ahead's 0.1 m margin, coming within 0.8 m ends the episode with the
+    collision reward -- the kernel alone would carry on until 0.7 m."""
+    agent = _small_agent()
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), margin=0.1)
+    core = _wall_ahead(2)
+    snap = core.snapshot(0)
+    for i in range(2):
+        r._restart(core, i, snap)
+    ahead, back = core.config.twist_to_action(0.5, 0.0), core.config.twist_to_action(-0.5, 0.0)
+    broke = None
+    for _ in range(20):
+        _, reward, term, _, collided, reached = core.step(np.stack([ahead, back]))
+        clear = core.clearance.copy()
+        term2, collided2, reward2 = r._floor_breaks(core, term, collided, reached, reward)
+        if term2[0]:
+            broke = (clear[0], term[0], collided2[0], reward2[0], term2[1])
+            break
+    assert broke is not None, "driving at the wall never ended the episode"
+    clearance, kernel_term, collided, reward, other = broke
+    assert 0.7 < clearance < 0.8  # inside the band: a collision for the floor, not the kernel
+    assert not kernel_term and collided and reward == core.config.collision_reward
+    assert not other  # the world backing away keeps going
+
+
+def test_without_a_margin_the_kernel_alone_decides():
+    agent = _small_agent()
+    settings = RetrainSettings(max_episodes=4, worlds=1, episode_steps=20, max_seconds=20)
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings)
+    core = _wall_ahead(1)
+    seen = []
+    real = r._floor_breaks
+
+    def spy(*args):
+        seen.append(1)
+        return real(*args)
+
+    r._floor_breaks = spy
+    r.run(core)
+    assert not seen
+
+
+def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_validated():
+    agent = _small_agent()
+    sc = load_scenario("test-close")
+    core = NavCore(sc, 1)
+    core.reset(0)
+    # 60 agent episodes of at most 20 steps in 2 worlds take >= 30 steps: the human's one
+    # episode (<= 20 steps) ends before; the wall-clock budget is out of the way
+    settings = RetrainSettings(max_episodes=60, max_seconds=600, worlds=2, episode_steps=20,
+                               human_episodes=1, validate_every=1000)  # fmt: skip
+    sampler, replay, priority = rehearsal_buffers(agent, NavConfig(), steps=500)
+    r = Retrainer(agent, sampler, replay, priority, settings=settings)
+    rows, validations = [], []
+    real_add, real_validate = replay.add, r.validate
+
+    def add(*tr, is_demo=False):
+        rows.append((len(tr[0]), int(np.sum(is_demo))))
+        return real_add(*tr, is_demo=is_demo)
+
+    def validate(source, snap):
+        validations.append(len(rows))
+        return real_validate(source, snap)
+
+    replay.add, r.validate = add, validate
+    result = r.run(core, human=ScriptedHuman(sc.width, sc.height))
+    human_eps = [e for e in result.per_episode if e["human"]]
+    # the agent's two worlds and the human's one while the human may still help ...
+    assert rows[0][0] == settings.worlds + 1 and result.human_steps > 0
+    # ... then the human's world is retired: only the agent's rows
+    assert len(human_eps) == 1 and rows[-1] == (settings.worlds, 0)
+    # human episodes are not agent episodes: the budget counts the agent's own
+    assert result.episodes == sum(not e["human"] for e in result.per_episode)
+    assert result.episodes >= settings.max_episodes
+    # one validation before, one as each human episode ends, one at the end of the budget
+    assert len(validations) == 1 + len(human_eps) + 1
