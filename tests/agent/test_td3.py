@@ -391,6 +391,23 @@ def test_q_filter_clones_only_demo_rows_the_critic_rates_above_the_policy():
     assert out["losses/bc"] == pytest.approx(want, rel=1e-5)
 
 
+
+def test_a_schedule_may_switch_the_q_filter_and_a_state_dict_keeps_it():
+    cfg = dataclasses.replace(TINY, policy_delay=1, bc_weight_start=1.0, bc_q_filter=True)
+    agent = TD3(OBS, ACT, cfg)
+    demo = np.zeros(64, bool)
+    demo[::2] = True
+    b = make_batch(np.random.default_rng(10), 64, is_demo=demo)
+    agent.start_bc_schedule(1.0, 100, q_filter=False)  # as a human-assisted retraining does
+    out = agent.update(b)
+    assert out["charts/bc_rows"] == demo.sum()  # every demo row cloned: no filter
+    other = TD3(OBS, ACT, cfg)
+    assert other.bc_q_filter
+    other.load_state_dict(agent.state_dict())
+    assert not other.bc_q_filter
+    agent.start_bc_schedule()  # back to the config's
+    assert agent.bc_q_filter
+
 def test_behaviour_cloning_changes_the_actor_step_only_with_demo_rows():
     cfg = dataclasses.replace(TINY, policy_delay=1)
     b = make_batch(np.random.default_rng(9), 8)

@@ -79,7 +79,7 @@ def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_v
     # 60 agent episodes of at most 20 steps in 2 worlds take >= 30 steps: the human's one
     # episode (<= 20 steps) ends before; the wall-clock budget is out of the way
     settings = RetrainSettings(max_episodes=60, max_seconds=600, worlds=2, episode_steps=20,
-                               human_episodes=1, validate_every=1000)  # fmt: skip
+                               human_episodes=1, validate_every=1000, validate_steps=0)  # fmt: skip
     sampler, replay, priority = rehearsal_buffers(agent, NavConfig(), steps=500)
     r = Retrainer(agent, sampler, replay, priority, settings=settings)
     rows, validations = [], []
@@ -105,3 +105,26 @@ def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_v
     assert result.episodes >= settings.max_episodes
     # one validation before, one as each human episode ends, one at the end of the budget
     assert len(validations) == 1 + len(human_eps) + 1
+
+
+def test_the_policy_is_validated_every_few_steps_as_well_as_every_few_episodes():
+    agent = _small_agent()
+    settings = RetrainSettings(max_episodes=6, max_seconds=600, worlds=2, episode_steps=20,
+                               validate_every=1000, validate_steps=5)  # fmt: skip
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings)
+    steps, validations = [], []
+    real_add, real_validate = r.replay.add, r.validate
+
+    def add(*tr, is_demo=False):
+        steps.append(1)
+        return real_add(*tr, is_demo=is_demo)
+
+    def validate(source, snap):
+        validations.append(len(steps))
+        return real_validate(source, snap)
+
+    r.replay.add, r.validate = add, validate
+    result = r.run(_wall_ahead(1))
+    assert not result.success and len(steps) >= 10
+    # before the first step; after every 5th; once more as the budget runs out
+    assert validations == [0, *range(5, len(steps) + 1, 5), len(steps)]

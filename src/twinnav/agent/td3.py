@@ -104,6 +104,9 @@ class TD3:
         """Behaviour-cloning weight at ``bc_start``; it falls linearly to 0."""
         self.bc_decay_updates = config.bc_decay_updates
         """Updates over which it falls (``config.bc_decay_updates`` unless a schedule said)."""
+        self.bc_q_filter = config.bc_q_filter
+        """Whether cloning keeps only demo rows the critic rates above the policy's action
+        (``config.bc_q_filter`` unless a schedule said)."""
 
         self._actor_params = list(self.actor.parameters())
         self._online_params = self._actor_params + list(self.critic.parameters())
@@ -159,12 +162,16 @@ class TD3:
         return self.bc_weight_start * max(0.0, 1.0 - done)
 
     def start_bc_schedule(
-        self, weight: float | None = None, decay_updates: int | None = None
+        self,
+        weight: float | None = None,
+        decay_updates: int | None = None,
+        q_filter: bool | None = None,
     ) -> None:
         """Restart the behaviour-cloning decay from now (e.g. when human retraining begins).
 
-        ``weight`` overrides ``config.bc_weight_start`` as the starting weight and
-        ``decay_updates`` ``config.bc_decay_updates`` as the length of the decay.
+        ``weight`` overrides ``config.bc_weight_start`` as the starting weight,
+        ``decay_updates`` ``config.bc_decay_updates`` as the length of the decay and
+        ``q_filter`` ``config.bc_q_filter``.
         """
         if weight is not None and not weight >= 0.0:
             raise ValueError(f"behaviour-cloning weight must be >= 0, got {weight!r}")
@@ -175,6 +182,7 @@ class TD3:
         self.bc_decay_updates = (
             self.config.bc_decay_updates if decay_updates is None else int(decay_updates)
         )
+        self.bc_q_filter = self.config.bc_q_filter if q_filter is None else bool(q_filter)
 
     def update(self, batch: Any) -> dict[str, Any]:
         """One TD3 gradient step on ``batch``; returns metrics and per-sample TD errors.
@@ -224,7 +232,7 @@ class TD3:
             is_demo = getattr(batch, "is_demo", None)
             if bc_w > 0.0 and is_demo is not None:
                 demo = self._as_column(is_demo, n, "is_demo")
-                if cfg.bc_q_filter:  # the human's action only where the critic rates it higher
+                if self.bc_q_filter:  # the human's action only where the critic rates it higher
                     with torch.no_grad():
                         better = self.critic.q1_only(obs, action) > q_pi
                     demo = demo * better.to(demo.dtype)
@@ -276,6 +284,7 @@ class TD3:
                 "bc_decay_updates": self.bc_decay_updates,
             },
             "bc_weight_start": self.bc_weight_start,
+            "bc_q_filter": self.bc_q_filter,
             "generator": self.generator.get_state(),
             "np_random": self.np_random.bit_generator.state,
         }
@@ -305,5 +314,7 @@ class TD3:
         # checkpoints written before the decay length was kept: the config's
         self.bc_decay_updates = int(counters.get("bc_decay_updates", self.config.bc_decay_updates))
         self.bc_weight_start = float(state["bc_weight_start"])
+        # checkpoints written before the filter was part of the schedule: the config's
+        self.bc_q_filter = bool(state.get("bc_q_filter", self.config.bc_q_filter))
         self.generator.set_state(state["generator"])
         self.np_random.bit_generator.state = state["np_random"]

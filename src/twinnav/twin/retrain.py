@@ -57,11 +57,13 @@ class RetrainSettings:
     episode_steps: int = 250  # steps per retraining episode (25 s of robot time)
     noise: float = 0.3  # exploration std in action units
     utd: float = 0.5  # gradient updates per environment step
-    validate_every: int = 8  # episodes between validation rollouts
+    validate_every: int = 8  # episodes between validation rollouts ...
+    validate_steps: int = 25  # ... and steps between them (0: only by episodes)
     human_steps: int = 30  # steps of each human-assisted episode a human may drive
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
     demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
     demo_bc_updates: int = 2000  # ... falling linearly to 0 over this many updates
+    demo_q_filter: bool = False  # clone only where the critic rates the human's action higher
     demo_fraction: float = 0.25  # share of every batch drawn from the demonstrations
     demo_resets: float = 0.5  # share of episodes started from a state the human drove through
 
@@ -158,7 +160,7 @@ class Retrainer:
             )
         if human is not None and s.demo_bc_weight > 0 and hasattr(self.agent, "start_bc_schedule"):
             # the decay counts from now: a pre-trained agent's update counter is far past it
-            self.agent.start_bc_schedule(s.demo_bc_weight, s.demo_bc_updates)
+            self.agent.start_bc_schedule(s.demo_bc_weight, s.demo_bc_updates, s.demo_q_filter)
         # World 0 is the human's when there is one, an extra world beside the ``worlds`` agent
         # worlds: the agent's own episodes, updates and validations go on as in TD3DT, and the
         # human's transitions come on top (their episodes do not count towards validation).
@@ -184,6 +186,7 @@ class Retrainer:
         sim_time = 0.0
         credit = 0.0
         next_validation = s.validate_every
+        step_no = 0
         per_episode = []
         returns = np.zeros(n)
         reason = "budget exhausted"
@@ -232,7 +235,8 @@ class Retrainer:
                 self.sampler.update_priorities(batch, info["td_errors"])
                 updates += 1
                 credit -= 1.0
-            check = False
+            step_no += 1
+            check = s.validate_steps > 0 and step_no % s.validate_steps == 0
             for i in np.flatnonzero((term | trunc) & live):
                 outcome = "success" if reached[i] else "collision" if collided[i] else "timeout"
                 is_human = bool(i < h)
