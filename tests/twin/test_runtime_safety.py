@@ -275,3 +275,33 @@ def test_the_look_ahead_margin_flags_a_pass_closer_than_the_collision_distance_p
     with_margin = lookahead(core, straight.act, 15, margin=0.1)
     assert with_margin.risk is not None and "predicted collision" in with_margin.risk
     np.testing.assert_allclose(core.poses[0], robot)  # restored
+
+
+def test_a_static_scene_is_mirrored_without_moving_obstacles():
+    """Driving through test-dense, the tracker alone flags partly hidden static obstacles as
+    moving at walking speed (12 of 35 cycles before the free-space test); the runtime gives it
+    each scan's free-space probe, so the twin mirrors no phantom mover."""
+    movers = []
+
+    def count(rt, verdict):
+        movers.append(len(rt.twin.moving))
+
+    rt, robot = runtime(FixedPolicy(0.8, 0.1), "test-dense", profile="default", on_cycle=count)
+    result = rt.run()
+    assert result.steps >= 20 and not robot.truth()["collided"]
+    assert len(movers) >= 20 and not any(movers)
+
+
+def test_walkers_are_still_mirrored_as_moving():
+    """A standing robot in test-dynamic: the walkers crossing in front of it are moving
+    obstacles in the twin from their first second on, as without the free-space test."""
+    movers = []
+
+    def count(rt, verdict):
+        movers.append(len(rt.twin.moving))
+
+    stand = FixedPolicy(0.0, 0.0)
+    rt, _ = runtime(stand, "test-dynamic", profile="default", max_steps=100, on_cycle=count)
+    rt.run()
+    assert len(movers) == 100
+    assert any(movers[:20]) and sum(m > 0 for m in movers) >= 80

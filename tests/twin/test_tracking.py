@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from twinnav.twin.freespace import free_space_probe, never_seen
 from twinnav.twin.perception import DetectedObstacle, Perception
 from twinnav.twin.tracking import Tracker, TrackerConfig
 
@@ -244,15 +246,16 @@ def test_face_on_box_then_l_view_takes_the_measured_depth():
 # ---------------------------------------------------------------------- robustness
 
 
-def test_non_finite_detections_and_stamps_are_ignored():
+@pytest.mark.parametrize("probe", [None, never_seen, lambda x, y: True])
+def test_non_finite_detections_and_stamps_are_ignored(probe):
     tracker = Tracker()
     good = circle_det(3.0, 4.0)
     bad = [
         DetectedObstacle("circle", math.nan, 4.0, 0.2, 0.4, 0.4, 0.0, 5, 0.0),
         DetectedObstacle("box", 1.0, math.inf, 0.2, 0.4, 0.4, 0.0, 5, 0.0),
     ]
-    for i, stamp in enumerate([0.0, 0.1, math.nan, 0.3, math.inf, 0.2, 0.5]):
-        tracks = tracker.update([good, *bad], stamp)
+    for i, stamp in enumerate([0.0, 0.1, math.nan, 0.3, math.inf, 0.2, "x", None, 0.5]):
+        tracks = tracker.update([good, *bad], stamp, probe)
         assert len(tracks) == 1, i
         t = tracks[0]
         assert all(math.isfinite(v) for v in (t.x, t.y, t.vx, t.vy, t.length, t.width, t.yaw))
@@ -279,7 +282,7 @@ def test_non_finite_detections_and_stamps_are_ignored():
     dts=st.lists(st.floats(-1.0, 5.0), min_size=15, max_size=15),
 )
 def test_random_detection_streams_stay_finite(frames, dts):
-    tracker = Tracker()
+    tracker, probed = Tracker(), Tracker()
     stamp = 0.0
     for frame, dt in zip(frames, dts, strict=False):
         stamp += dt
@@ -287,7 +290,8 @@ def test_random_detection_streams_stay_finite(frames, dts):
             box_det(x, y, lo, w, yaw, faces) if is_box else circle_det(x, y, lo)
             for x, y, is_box, lo, w, yaw, faces in frame
         ]
-        for t in tracker.update(dets, stamp):
+        seen = probed.update(dets, stamp, lambda x, y: bool(int(x * 10) % 2) if x > 0 else None)
+        for t in tracker.update(dets, stamp) + seen:
             values = (t.x, t.y, t.vx, t.vy, t.radius, t.length, t.width, t.yaw)
             assert all(math.isfinite(v) for v in values)
             assert t.kind in ("circle", "box")
@@ -320,3 +324,154 @@ def test_a_long_box_whose_seen_part_slides_is_not_a_moving_obstacle():
         # a walker whose few returns were fitted as a small box still moves
         seen = person.update([box_det(5.0, 1.0 + 0.025 * i, 0.4, 0.3, 0.0)], i * DT)
     assert out[0].is_moving and seen[0].kind == "box" and seen[0].is_moving
+
+
+# ---------------------------------------------------------------------- free-space evidence
+
+
+def drive_past(circles, boxes, arena, start, speed, scans, sigma=0.02, seed=0):
+    """Perception + two trackers, one without and one with the free-space probe, on exact scans
+    (180 beams, as the simulator's lidar) from a robot driving straight from ``start`` (x, y,
+    yaw) at ``speed`` [m/s]. Returns the two track histories."""
+    perception = Perception(*arena)
+    plain, probed = Tracker(), Tracker()
+    rng = np.random.default_rng(seed)
+    angles = synth.uniform_angles(180)
+    out_plain, out_probed = [], []
+    x, y, yaw = start
+    for i in range(scans):
+        t = i * DT
+        pose = (x + speed * t * math.cos(yaw), y + speed * t * math.sin(yaw), yaw)
+        scan, odom = make_scan(
+            pose, circles, boxes, arena=arena, angles=angles, sigma=sigma, rng=rng, stamp=t
+        )
+        dets = perception.detect(scan, odom)
+        out_plain.append(plain.update(dets, t))
+        out_probed.append(probed.update(dets, t, free_space_probe(scan, pose)))
+    return out_plain, out_probed
+
+
+def test_a_static_circle_whose_seen_part_slides_behind_a_box_is_no_moving_obstacle():
+    """Driving by, a box hides more and more of a pole behind it: the visible arc slides, and
+    the tracker alone charges a phantom at the robot at over 1 m/s. The place it 'left' is
+    still the pole's, never seen empty, so with the probe nothing moves."""
+    pole, box = Circle(3.5, 11.0, 0.6), Box(4.0, 7.0, 1.2, 1.2, 0.3)
+    plain, probed = drive_past([pole], [box], (20.0, 15.0), (1.85, 2.25, 0.7), 0.8, 40)
+    phantoms = [t for tracks in plain for t in tracks if t.is_moving]
+    assert phantoms and max(t.speed for t in phantoms) > 1.0  # the failure being fixed
+    assert not any(t.is_moving or t.motion_verified for tracks in probed for t in tracks)
+    assert any(t.confirmed for t in probed[-1])  # the pole is still tracked, as static
+
+
+def test_static_scene_driven_through_by_the_simulated_robot_has_no_mover():
+    """The simulated Husky (default reality: noise, dropouts, latency, drift corrected against
+    the walls as the runtime does) drives through test-dense: tracks of static obstacles seen
+    partly hidden come out moving at walking speed without the probe, never with it."""
+    from twinnav.robots.simulated import SimulatedRobot
+    from twinnav.sim.scenario import load_scenario
+    from twinnav.twin.localization import WallLocalizer, odom_at
+
+    sc = load_scenario("test-dense")
+    robot = SimulatedRobot(sc, "default", seed=0)
+    perception, localizer = Perception(sc.width, sc.height), WallLocalizer(sc.width, sc.height)
+    plain, probed = Tracker(), Tracker()
+    phantoms, seen = [], 0
+    for _ in range(60):
+        robot.send_velocity(0.8, 0.1)
+        robot.advance(DT)
+        scan, odom = robot.latest_scan(), robot.latest_odometry()
+        if scan is None or odom is None:
+            continue
+        pose = odom_at(localizer.correct(scan, odom), float(scan.stamp))
+        dets = perception.detect(scan, pose)
+        phantoms += [t for t in plain.update(dets, scan.stamp) if t.is_moving]
+        free = free_space_probe(scan, (pose.x, pose.y, pose.yaw))
+        tracks = probed.update(dets, scan.stamp, free)
+        assert not any(t.is_moving for t in tracks)
+        seen = max(seen, sum(t.confirmed for t in tracks))
+    assert not robot.truth()["collided"]
+    assert phantoms and max(t.speed for t in phantoms) > 0.5
+    assert seen >= 3  # the probe did not cost the static obstacles their tracks
+
+
+@pytest.mark.parametrize(
+    "start, velocity",
+    [
+        ((2.0, 4.0), (0.5, 0.0)),  # across the line of sight
+        ((5.0, 8.0), (0.0, -0.5)),  # straight at the sensor: its old place is hidden behind it
+        ((5.0, 4.0), (0.0, 0.5)),  # straight away from it
+        ((7.0, 7.0), (-0.35, -0.35)),  # diagonally toward it
+    ],
+)
+def test_a_compact_mover_is_verified_within_one_and_a_half_seconds(start, velocity):
+    """A person-sized circle at 0.5 m/s, seen by a sensor at (5, 1.5) facing +y."""
+    vx, vy = velocity
+
+    def world(t):
+        return [Circle(start[0] + vx * t, start[1] + vy * t, 0.3)], []
+
+    perception, tracker = Perception(10.0, 10.0), Tracker()
+    pose = (5.0, 1.5, 0.5 * math.pi)
+    rng = np.random.default_rng(1)
+    flagged = None
+    for i in range(30):
+        t = i * DT
+        scan, odom = make_scan(pose, *world(t), sigma=0.02, rng=rng, stamp=t)
+        tracks = tracker.update(perception.detect(scan, odom), t, free_space_probe(scan, pose))
+        moving = [tr for tr in tracks if tr.is_moving]
+        if moving and flagged is None:
+            flagged = t - moving[0].first_seen
+            assert moving[0].motion_verified
+            assert math.hypot(moving[0].vx - vx, moving[0].vy - vy) < 0.3
+    assert flagged is not None and flagged <= 1.5
+    (track,) = tracks
+    assert track.is_moving and len({tr.id for tr in tracks}) == 1
+
+
+def moving_circle_stream(scans: int):
+    """Detections of a circle at 0.6 m/s across y = 3 and a static box (both exact)."""
+    return [
+        [circle_det(2.0 + 0.6 * i * DT, 3.0, 0.3), box_det(6.0, 6.0, 0.8, 0.4, 0.3)]
+        for i in range(scans)
+    ]
+
+
+def test_without_a_probe_the_tracker_behaves_as_before():
+    """A probe changes is_moving and motion_verified only: identity, filter and geometry are
+    the same, and without one the kinematic tests alone flag the mover (as the tests above
+    pin); a probe that never sees anything keeps every track static."""
+    plain, blind = Tracker(), Tracker()
+    for i, dets in enumerate(moving_circle_stream(30)):
+        a = plain.update(dets, i * DT)
+        b = blind.update(dets, i * DT, never_seen)
+        strip = {"is_moving": False, "motion_verified": False}
+        assert [replace(t, **strip) for t in a] == [replace(t, **strip) for t in b]
+        assert not any(t.motion_verified for t in a) and not any(t.is_moving for t in b)
+    assert [t.is_moving for t in a] == [True, False]
+
+
+def test_the_verification_needs_fresh_evidence_and_yields_to_occupied():
+    """Seen free: moving; then no evidence: moving until the last free view (of the place left
+    now, or of the place reached, then) is verify_time old; seen occupied: static at once."""
+    cfg = TrackerConfig()
+    tracker = Tracker(cfg)
+    stream = moving_circle_stream(56)
+
+    def seen_free(x, y):
+        return True
+
+    def occupied(x, y):
+        return False
+
+    probes = [seen_free] * 20 + [never_seen] * 30 + [seen_free] * 5 + [occupied]
+    flags = [
+        tracker.update(dets, i * DT, probe)[0].is_moving
+        for i, (dets, probe) in enumerate(zip(stream, probes, strict=True))
+    ]
+    first = flags.index(True)
+    assert first * DT <= 1.5 and all(flags[first:26])  # 0.6 s after the last free view
+    # the scans of up to 1.9 s saw free the places reached later: evidence until those places
+    # are reached (0.5 m on, ~0.9 s later), then verify_time more
+    assert not any(flags[20 + round((0.9 + cfg.verify_time) / DT) + 1 : 50])
+    assert flags[54] and not flags[55]
+    assert not tracker.tracks[0].motion_verified

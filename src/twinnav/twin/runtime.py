@@ -4,7 +4,8 @@ Each control cycle (10 Hz):
 
 1. read the newest scan and odometry from the robot (stale data halts it); the twin methods
    correct the odometry's drift against the known walls (:mod:`twinnav.twin.localization`);
-2. perception turns the scan into obstacles, the tracker follows them across scans;
+2. perception turns the scan into obstacles, the tracker follows them across scans (an obstacle
+   counts as moving only where the scan saw empty the place it left);
 3. the virtual twin is rebuilt from the tracks, the virtual robot at the odometry pose;
 4. the policy acts on the twin's own clean observation;
 5. the safety check rolls the twin forward; only a safe action is forwarded to the robot.
@@ -27,6 +28,7 @@ import numpy as np
 
 from twinnav.envs.config import NavConfig
 from twinnav.robots.base import Odometry, Robot, Scan
+from twinnav.twin.freespace import free_space_probe
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
 from twinnav.twin.modes import Mode, ModeMachine
@@ -204,8 +206,15 @@ class TwinRuntime:
             self._forward(action)
             return None
         # obstacles placed from where the robot was when the scan was taken (it arrives late)
-        detections = self.perception.detect(scan, odom_at(odom, float(scan.stamp)))
-        tracks = self.tracker.update(detections, scan.stamp)
+        seen_from = odom_at(odom, float(scan.stamp))
+        detections = self.perception.detect(scan, seen_from)
+        # what the scan saw empty tells real movers from static objects whose seen part slides
+        free = free_space_probe(
+            scan,
+            (seen_from.x, seen_from.y, seen_from.yaw),
+            range_sigma=self.perception.config.range_sigma,
+        )
+        tracks = self.tracker.update(detections, scan.stamp, free)
         self.twin.mirror(tracks, odom, self.prev_action)
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, self.s.control_dt)
         self.last_verdict = verdict

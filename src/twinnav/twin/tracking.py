@@ -18,17 +18,28 @@ keeps one track per physical obstacle:
   back accordingly, so a box keeps its size and place when seen face-on;
 * **life cycle**: a track is tentative until ``confirm_hits`` hits and dies at its first miss while
   tentative (a one-scan blip never lingers); a confirmed track coasts on its velocity and dies
-  after ``max_misses`` scans or ``max_coast_time`` seconds without a detection.
+  after ``max_misses`` scans or ``max_coast_time`` seconds without a detection;
+* **free-space evidence**: a static object whose visible part slides as the robot drives (a wall
+  end, a box seen from a new side, two clusters merged) has a fitted centre that moves, and the
+  filter reads that as velocity. Given a probe of the scan
+  (:func:`~twinnav.twin.freespace.free_space_probe`), a track that passes the kinematic tests
+  is ``is_moving`` only while the lidar has lately (``verify_time``) seen empty the place it was
+  at a moment ago, or seen empty a moment ago the place it is at now (a mover coming straight
+  at the sensor hides its old place): a real mover leaves and enters free space, a sliding
+  centre stays on its object. Without a probe (never given one) the kinematic tests alone
+  decide, as before.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
+from twinnav.twin.freespace import FreeSpace
 from twinnav.twin.perception import DetectedObstacle
 
 __all__ = ["Track", "Tracker", "TrackerConfig"]
@@ -115,6 +126,22 @@ class TrackerConfig:
     """Votes a track remembers for its kind (circle or box); the majority decides, so an
     occasional flip of an ambiguous fit does not change the kind."""
 
+    history_time: float = 2.0
+    """[s] How long a track remembers its filtered positions for the free-space test: a walker
+    at 0.5 m/s leaves its own footprint plus ``verify_clearance`` (0.5 m for a 0.3 m radius)
+    in about 1 s, so 2 s holds a position to probe for anything faster than ~0.3 m/s."""
+
+    verify_clearance: float = 0.2
+    """[m] A past position is probed once it lies farther than the track's circumradius plus
+    this from its present centre: the probe looks at a disc of 0.1 m around the point with
+    ~0.16 m of range slack, which must clear the obstacle's own surface."""
+
+    verify_time: float = 1.0
+    """[s] With a free-space probe, ``is_moving`` needs a probe within this long that saw the
+    place the track left empty. Long enough to bridge scans where that place is hidden behind
+    the mover itself or another object (10 scans at 10 Hz), short enough that a verification
+    does not outlive a track that stopped."""
+
 
 @dataclass(frozen=True, slots=True)
 class Track:
@@ -138,9 +165,13 @@ class Track:
     hits: int  # scans with a detection
     misses: int  # consecutive scans without one
     confirmed: bool  # hits >= confirm_hits
-    is_moving: bool  # confirmed, settled, faster than moving_speed and its own 1-sigma
+    is_moving: bool  # confirmed, settled, compact, faster than moving_speed and its own 1-sigma,
+    # and (once the tracker has been given free-space probes) motion_verified
     first_seen: float  # [s] stamp of the first detection
     last_seen: float  # [s] stamp of the latest detection
+    motion_verified: bool = False
+    """A free-space probe saw a place this track left empty within ``verify_time`` (always False
+    when the tracker was never given a probe)."""
 
     @property
     def speed(self) -> float:
@@ -178,6 +209,8 @@ class _State:
         "yaw",
         "length_measured",
         "width_measured",
+        "history",
+        "verified_at",
     )
 
     def __init__(self, track_id: int, det: DetectedObstacle, stamp: float, cfg: TrackerConfig):
@@ -193,6 +226,8 @@ class _State:
         self.width = self.yaw = 0.0
         self.length_measured = self.width_measured = False
         self.update_geometry(det, cfg.geometry_alpha)
+        self.history: deque[tuple[float, float, float]] = deque([(stamp, self.x, self.y)])
+        self.verified_at = -math.inf  # [s] stamp of the latest probe that saw motion
 
     @property
     def kind(self) -> Literal["circle", "box"]:
@@ -296,7 +331,70 @@ class _State:
             return 0.5 * math.hypot(self.length, self.width)
         return self.radius if self.radius is not None else 0.0
 
-    def snapshot(self, cfg: TrackerConfig) -> Track:
+    def remember(self, stamp: float, history_time: float) -> None:
+        """Append the filtered centre at ``stamp`` [s]; forget what is older than
+        ``history_time`` [s]."""
+        h = self.history
+        h.append((stamp, self.x, self.y))
+        while h and h[0][0] < stamp - history_time:
+            h.popleft()
+
+    def kinematic_moving(self, cfg: TrackerConfig) -> bool:
+        """The motion tests on the track's own state: confirmed, settled (``moving_min_hits``),
+        compact, and faster than ``moving_speed`` and its own 1-sigma velocity uncertainty."""
+        if self.hits < max(cfg.confirm_hits, cfg.moving_min_hits):
+            return False
+        compact = cfg.moving_max_radius if self.kind == "circle" else cfg.moving_max_box_radius
+        if self._radius() > compact:
+            return False
+        speed = math.hypot(self.vx, self.vy)
+        return speed > max(cfg.moving_speed, math.sqrt(max(self.p11, 0.0)))
+
+    def verify(
+        self, free: FreeSpace, stamp: float, past: dict[float, FreeSpace], cfg: TrackerConfig
+    ) -> None:
+        """Free-space test of the track's motion, at ``stamp`` [s] when it was measured then.
+
+        It takes the latest remembered position clear of the present footprint (circumradius
+        plus ``verify_clearance``) and looks twice at that displacement: is the place the track
+        was at then seen empty now (``free``, this scan's probe), and was the place it is at now
+        seen empty then (that scan's probe in ``past``, by stamp: this is what sees a mover
+        coming straight at the sensor, its old place hidden behind it)? Either seen occupied:
+        what is there now was there then, evidence against motion (the verification is
+        cleared); otherwise either seen free: the track moved (verified at ``stamp``). Both
+        hidden, no such position, or a displacement faster than the velocity explains (twice
+        the speed plus ``moving_speed``: the fitted centre jumped to a new face or a merge, a
+        change of model, not motion): unchanged.
+        """
+        if not self.history or self.history[-1][0] != stamp:
+            return  # coasting, or held by an occluded view: no new place to compare
+        _, x, y = self.history[-1]
+        reach = self._radius() + cfg.verify_clearance
+        for hs, hx, hy in reversed(self.history):
+            moved = math.hypot(x - hx, y - hy)
+            if moved > reach:
+                explained = 2.0 * math.hypot(self.vx, self.vy) + cfg.moving_speed
+                if moved > explained * (stamp - hs):
+                    return
+                then = past.get(hs)
+                looks = (free(hx, hy), None if then is None else then(x, y))
+                if any(seen is not None and not seen for seen in looks):
+                    self.verified_at = -math.inf
+                elif any(looks):
+                    self.verified_at = stamp
+                return
+
+    def _radius(self) -> float:
+        """[m] The snapshot's radius: the circle's, or the box's circumradius."""
+        if self.kind == "circle":
+            return self.radius if self.radius is not None else 0.5 * max(self.length or 0.0, 0.0)
+        if self.length is None:
+            return math.sqrt(2.0) * (self.radius or 0.0)  # a square of side 2 radius
+        return 0.5 * math.hypot(self.length, self.width)
+
+    def snapshot(self, cfg: TrackerConfig, now: float, probed: bool) -> Track:
+        """The public view at ``now`` [s]; ``probed``: the tracker has had free-space probes,
+        so motion must also be verified."""
         kind = self.kind
         if kind == "circle":
             radius = self.radius if self.radius is not None else 0.5 * max(self.length or 0.0, 0.0)
@@ -308,7 +406,7 @@ class _State:
             yaw = self.yaw
             radius = 0.5 * math.hypot(length, width)
         confirmed = self.hits >= cfg.confirm_hits
-        speed = math.hypot(self.vx, self.vy)
+        verified = probed and now - self.verified_at <= cfg.verify_time
         return Track(
             id=self.id,
             kind=kind,
@@ -324,12 +422,10 @@ class _State:
             hits=self.hits,
             misses=self.misses,
             confirmed=confirmed,
-            is_moving=confirmed
-            and self.hits >= cfg.moving_min_hits
-            and radius <= (cfg.moving_max_radius if kind == "circle" else cfg.moving_max_box_radius)
-            and speed > max(cfg.moving_speed, math.sqrt(max(self.p11, 0.0))),
+            is_moving=self.kinematic_moving(cfg) and (verified or not probed),
             first_seen=self.first_seen,
             last_seen=self.last_seen,
+            motion_verified=verified,
         )
 
 
@@ -348,9 +444,10 @@ def _blend_extent(
 class Tracker:
     """Multi-obstacle tracker over :class:`DetectedObstacle` lists; see the module docstring.
 
-    Call :meth:`update` once per scan with that scan's detections and stamp [s]; it returns every
-    live track (tentative ones included: check ``confirmed``), ordered by id. Never raises on
-    non-finite detections or stamps (they are skipped or ignored).
+    Call :meth:`update` once per scan with that scan's detections and stamp [s], and the scan's
+    free-space probe where there is one; it returns every live track (tentative ones included:
+    check ``confirmed``), ordered by id. Never raises on non-finite detections or stamps (they
+    are skipped or ignored).
     """
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
@@ -358,18 +455,31 @@ class Tracker:
         self._tracks: list[_State] = []
         self._next_id = 0
         self._stamp = 0.0  # [s] latest valid stamp
+        self._probed = False  # a free-space probe was given: motion must be verified
+        self._probes: dict[float, FreeSpace] = {}  # [s] -> probe of that scan, history_time long
 
     def reset(self) -> None:
         """Forget all tracks (ids keep increasing)."""
         self._tracks = []
+        self._probes = {}
 
     @property
     def tracks(self) -> list[Track]:
         """The live tracks as of the last update."""
-        return [t.snapshot(self.config) for t in self._tracks]
+        return [t.snapshot(self.config, self._stamp, self._probed) for t in self._tracks]
 
-    def update(self, detections: list[DetectedObstacle], stamp: float) -> list[Track]:
-        """Advance every track to ``stamp`` [s] and fold in this scan's ``detections``."""
+    def update(
+        self,
+        detections: list[DetectedObstacle],
+        stamp: float,
+        free_space: FreeSpace | None = None,
+    ) -> list[Track]:
+        """Advance every track to ``stamp`` [s] and fold in this scan's ``detections``.
+
+        ``free_space`` is the probe of the same scan (:func:`~twinnav.twin.freespace.
+        free_space_probe`, from the pose the scan was taken at). Once one has been given, a track
+        is ``is_moving`` only if a probe within ``verify_time`` saw the place it left empty.
+        """
         cfg = self.config
         try:
             stamp = float(stamp)
@@ -377,6 +487,9 @@ class Tracker:
             stamp = math.nan
         stamp = stamp if math.isfinite(stamp) else self._stamp
         self._stamp = max(self._stamp, stamp)
+        if free_space is not None:
+            self._probed = True
+            self._remember_probe(free_space, stamp)
         dets = [d for d in detections if _finite(d)]
         accel_var = cfg.accel_sigma**2
         meas_var = cfg.measurement_sigma**2
@@ -393,6 +506,7 @@ class Tracker:
             t, d = self._tracks[ti], dets[di]
             zx, zy = t.centre_for(d)
             kind = t.kind
+            measured = not d.occluded or t.hits < cfg.confirm_hits  # the centre moved the track
             if d.occluded:
                 if t.hits < cfg.confirm_hits:
                     t.correct(zx, zy, occluded_var)
@@ -410,6 +524,8 @@ class Tracker:
             t.hits += 1
             t.misses = 0
             t.last_seen = stamp
+            if measured:
+                t.remember(stamp, cfg.history_time)
             matched_tracks.add(ti)
             matched_dets.add(di)
 
@@ -424,13 +540,23 @@ class Tracker:
                     or stamp - t.last_seen > cfg.max_coast_time
                 ):
                     continue
+            if free_space is not None and t.kinematic_moving(cfg):
+                t.verify(free_space, stamp, self._probes, cfg)
             survivors.append(t)
         for di, d in enumerate(dets):
             if di not in matched_dets:
                 survivors.append(_State(self._next_id, d, stamp, cfg))
                 self._next_id += 1
         self._tracks = survivors
-        return [t.snapshot(cfg) for t in survivors]
+        return [t.snapshot(cfg, stamp, self._probed) for t in survivors]
+
+    def _remember_probe(self, free_space: FreeSpace, stamp: float) -> None:
+        """Keep the probe of the scan at ``stamp`` [s] for ``history_time``: the tracks' past
+        positions are probed against the present scan, their present ones against these."""
+        self._probes[stamp] = free_space
+        horizon = stamp - self.config.history_time
+        for old in [s for s in self._probes if s < horizon or s > stamp]:
+            del self._probes[old]
 
     def _associate(self, dets: list[DetectedObstacle], meas_var: float) -> list[tuple[int, int]]:
         """Track/detection index pairs: gated pairs taken cheapest first, each index once."""
