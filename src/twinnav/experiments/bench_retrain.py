@@ -4,10 +4,13 @@ A controlled comparison: both methods retrain from the *same* halts. For every s
 seed a twin mission runs under the ``default`` reality until its first halt that needs learning
 (one the present policy cannot already solve from the twin's snapshot). That halt is captured
 whole -- the twin's world, the agent (weights and optimizers) and its buffers -- and the mission
-stops there. Then a copy of it retrains as TD3DT (no human) and another copy with the scripted
-operator (hitl), each with the same seed and budget (60 s wall clock). Reported: every paired
+stops there. Then copies of it retrain as TD3DT (no human) and with the scripted operator
+(hitl), ``repeats`` times each with retraining seeds 0, 1, ... (the same seeds and budget, 60 s
+wall clock, for both): whether a retraining validates after 100 or after 1,000 updates is much
+a matter of its exploration noise, so one run per halt says little. Reported: every paired
 halt-to-resume time (a retraining that runs out of budget counts its full budget), the medians
-of each method and their ratio (``speedup``), and how often each validated. A halt at which the
+of each method and their ratio (``speedup``), the 90th percentiles, and how often each
+validated. A halt at which the
 twin's robot is already inside the collision distance of a mirrored obstacle (a perception
 artefact: the physical robot has not collided) cannot be retrained -- every episode would end at
 its first step -- and is listed apart (``halt_inside_obstacle``), not timed.
@@ -90,10 +93,32 @@ def retrain_from(halt: dict, method: str, seed: int, settings=None):
     return retrainer.run(source, human=human)
 
 
-def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=None, log=print):
-    from twinnav.experiments.missions import load_pretrained
+def _warm_up(halt: dict) -> None:
+    """One update on a throw-away copy: torch loads its optimizer code on the first step
+    (about a second), which would otherwise be timed in whichever retraining runs first."""
+    agent, sampler, _, _ = copy.deepcopy(halt["state"])
+    agent.update(sampler.sample(agent.config.batch_size, np.random.default_rng(0)))
 
+
+def run(
+    seeds: int = 3,
+    scenarios=SCENARIOS,
+    reality: str = "default",
+    model=None,
+    log=print,
+    repeats: int = 3,
+    settings=None,
+):
+    import torch
+
+    from twinnav.experiments.missions import load_pretrained
+    from twinnav.twin.retrain import RetrainSettings
+
+    torch.set_num_threads(1)  # as in a mission: the control loop shares the machine
+    settings = settings or RetrainSettings()
+    budget = settings.max_seconds
     pre = load_pretrained(model)
+    warm = False
     times = {"td3dt": [], "hitl": []}
     validated = {"td3dt": [], "hitl": []}
     pairs = []
@@ -114,40 +139,52 @@ def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=Non
                 inside.append(f"{sc}/{seed}")
                 log(f"{sc:12s} seed {seed}: halt with the twin's robot inside an obstacle")
                 continue
-            for method in ("td3dt", "hitl"):
-                res = retrain_from(halt, method, seed)
-                times[method].append(res.seconds)
-                validated[method].append(res.success)
-                row[method] = {
-                    "seconds": round(res.seconds, 2),
-                    "validated": res.success,
-                    "episodes": res.episodes,
-                    "updates": res.updates,
-                    "human_steps": res.human_steps,
-                }
-                if method == "hitl":
-                    human_steps.append(res.human_steps)
-                    if res.imitation_gap_after is not None:
-                        gaps.append((res.imitation_gap_before, res.imitation_gap_after))
-            pairs.append(row)
-            log(
-                f"{sc:12s} seed {seed} halt at {halt['time_s']:5.1f} s: "
-                + " | ".join(
-                    f"{m} {row[m]['seconds']:5.1f} s "
-                    f"{'validated' if row[m]['validated'] else 'budget out'} "
-                    f"({row[m]['episodes']} episodes)"
-                    for m in ("td3dt", "hitl")
+            if not warm:
+                _warm_up(halt)
+                warm = True
+            for rep in range(repeats):
+                row = dict(row, repeat=rep)
+                for method in ("td3dt", "hitl"):
+                    res = retrain_from(halt, method, rep, settings)
+                    # a retraining that gives up early (its episode budget) costs the full time
+                    took = res.seconds if res.success else max(res.seconds, budget)
+                    times[method].append(took)
+                    validated[method].append(res.success)
+                    row[method] = {
+                        "seconds": round(took, 2),
+                        "validated": res.success,
+                        "episodes": res.episodes,
+                        "updates": res.updates,
+                        "human_steps": res.human_steps,
+                    }
+                    if method == "hitl":
+                        human_steps.append(res.human_steps)
+                        if res.imitation_gap_after is not None:
+                            gaps.append((res.imitation_gap_before, res.imitation_gap_after))
+                pairs.append(row)
+                log(
+                    f"{sc:12s} seed {seed} halt at {halt['time_s']:5.1f} s, repeat {rep}: "
+                    + " | ".join(
+                        f"{m} {row[m]['seconds']:5.1f} s "
+                        f"{'validated' if row[m]['validated'] else 'budget out'} "
+                        f"({row[m]['updates']} updates)"
+                        for m in ("td3dt", "hitl")
+                    )
                 )
-            )
     med = {m: float(np.median(v)) if v else None for m, v in times.items()}
+    p90 = {m: float(np.percentile(v, 90)) if v else None for m, v in times.items()}
     out = {
         "scenarios": list(scenarios),
         "seeds": seeds,
+        "repeats": repeats,
         "reality": reality,
         "hitl_median_s": med["hitl"],
         "td3dt_median_s": med["td3dt"],
         "speedup": (med["td3dt"] / med["hitl"]) if med["hitl"] and med["td3dt"] else None,
-        "halts": len(pairs),
+        "hitl_p90_s": p90["hitl"],
+        "td3dt_p90_s": p90["td3dt"],
+        "halts": len({(r["scenario"], r["seed"]) for r in pairs}),
+        "retrainings": len(pairs),
         "no_learning_halt": no_halt,
         "halt_inside_obstacle": inside,
         "hitl_validated": sum(validated["hitl"]),
@@ -158,10 +195,12 @@ def run(seeds: int = 3, scenarios=SCENARIOS, reality: str = "default", model=Non
         "pairs": pairs,
     }
     log(
-        f"{len(pairs)} halts: median halt-to-resume hitl {_s(med['hitl'])}, td3dt "
-        f"{_s(med['td3dt'])}, speedup "
+        f"{out['halts']} halts x {repeats} retrainings each way: median halt-to-resume hitl "
+        f"{_s(med['hitl'])}, td3dt {_s(med['td3dt'])}, speedup "
         + (f"{out['speedup']:.2f}x" if out["speedup"] else "n/a")
+        + f"; 90th percentile hitl {_s(p90['hitl'])}, td3dt {_s(p90['td3dt'])}"
         + f"; validated hitl {out['hitl_validated']}, td3dt {out['td3dt_validated']}"
+        + f" of {len(pairs)}"
     )
     if gaps:
         log(
@@ -177,7 +216,7 @@ def _s(x):
 
 
 def main(args) -> int:
-    out = run(seeds=1 if args.quick else 3)
+    out = run(seeds=1 if args.quick else 3, repeats=1 if args.quick else 3)
     if args.json:
         from twinnav.io import write_json
 

@@ -4,20 +4,30 @@ Episodes start from the snapshot of the twin taken at the halt (pose, goal, mirr
 in ``worlds`` parallel copies. TD3 keeps learning with the pre-training replay and priority
 buffers (kept, not reset: that is what guards against catastrophic forgetting). Retraining ends
 when a deterministic validation rollout from the snapshot reaches the goal without a collision,
-or when its budget (episodes, wall time) runs out.
+or when its budget (episodes, wall time) runs out. The rollout runs every ``validate_every``
+episodes and every ``validate_steps`` steps, so the robot resumes soon after the policy works.
 
-A human (or the scripted stand-in) may drive world 0 during the first ``human_steps`` steps of an
-episode: those transitions are stored as demonstrations (the priority buffer's protected region,
-with a priority bonus, and the replay buffer) and the agent's own episodes continue in the other
-worlds. The twin knows nothing of keyboards: a :class:`HumanInput` is handed in.
+With a ``margin`` (the safety check's), the validation refuses a rollout that comes closer than
+the collision distance plus the margin (:class:`~twinnav.twin.safety.ClearanceFloor`), and the
+retraining episodes keep the same floor: breaking it ends an episode as a collision. Otherwise
+the agent would learn ways the safety check then refuses.
+
+A human (or the scripted stand-in) drives a world of their own, world 0, beside the ``worlds``
+agent worlds, during the first ``human_steps`` steps of each of the first ``human_episodes``
+episodes there (the agent drives the rest of such an episode). Those transitions are stored as
+demonstrations (the priority buffer's protected region, with a priority bonus, and the replay
+buffer); the agent's own episodes, updates and validations go on as without a human, and each
+finished human episode is followed by a validation. The twin knows nothing of keyboards: a
+:class:`HumanInput` is handed in.
 
 How the demonstrations are used (the recipe of Nair et al. 2018, "Overcoming exploration in
 reinforcement learning with demonstrations"):
 
 * every update batch holds a fixed share of them (``demo_fraction``), however few there are;
-* a behaviour-cloning term pulls the policy towards the human's action only where the critic
-  rates that action above the policy's own (the Q-filter), with a weight that falls to zero
-  over ``demo_bc_updates`` updates: the paper's "gradually reduce human input";
+* a behaviour-cloning term pulls the policy towards the human's action -- only where the critic
+  rates that action above the policy's own (the Q-filter, ``demo_q_filter``) -- with a weight
+  that falls to zero over ``demo_bc_updates`` updates: the paper's "gradually reduce human
+  input";
 * a share of the agent's episodes (``demo_resets``) start from states the human drove through,
   so the agent practises the way on from there while the validation still starts at the halt.
 """
@@ -63,7 +73,7 @@ class RetrainSettings:
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
     demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
     demo_bc_updates: int = 2000  # ... falling linearly to 0 over this many updates
-    demo_q_filter: bool = False  # clone only where the critic rates the human's action higher
+    demo_q_filter: bool = True  # clone only where the critic rates the human's action higher
     demo_fraction: float = 0.25  # share of every batch drawn from the demonstrations
     demo_resets: float = 0.5  # share of episodes started from a state the human drove through
 
