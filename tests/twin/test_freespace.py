@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from twinnav.robots.base import Scan
-from twinnav.twin.freespace import free_space_probe
+from twinnav.twin.freespace import FREE, HIDDEN, OCCUPIED, free_space_probe
 
 
 def _load_synth():
@@ -116,3 +116,27 @@ def test_degenerate_scans_never_raise(scan):
     free = free_space_probe(scan, POSE)
     for x, y in ((2.5, 5.0), (4.0, 6.0), (math.nan, 0.0)):
         assert free(x, y) in (True, False, None)
+
+
+def test_a_surface_at_grazing_incidence_is_not_seen_through():
+    """A long wall stub seen along its face: the beam nearest the bearing of a point on it
+    passes just beside the point and hits the face a metre farther, but the beam on its other
+    side hits the face in front of it: hidden, not free."""
+    pose = (1.0, 1.0, 0.0)
+    stub = Box(5.5, 1.55, 7.0, 0.1, 0.0)  # its near face runs along y = 1.5
+    scan, _ = make_scan(pose, [], [stub], arena=ARENA, angles=synth.uniform_angles(180))
+    free = free_space_probe(scan, pose)
+    assert free(7.0, 1.5) is not True
+    assert free(7.0, 1.2) is True  # 0.3 m in front of the face: open floor
+
+
+def test_many_points_at_once_and_the_returns_near_a_point(free):
+    xs = np.array([3.5, POLE.x - POLE.radius, POLE.x + 0.5, math.nan, 2.0])
+    ys = np.array([5.0, 5.0, 5.0, 5.0, 8.0])
+    codes = free.seen(xs, ys)
+    assert codes.tolist() == [FREE, OCCUPIED, HIDDEN, HIDDEN, FREE]
+    assert [free(x, y) for x, y in zip(xs, ys, strict=True)] == [True, False, None, None, True]
+    px, py = free.returns_near(POLE.x, POLE.y, POLE.radius + 0.05)
+    assert px.size >= 5  # the pole's face, 3 m away at 2 deg per beam
+    assert np.allclose(np.hypot(px - POLE.x, py - POLE.y), POLE.radius, atol=1e-6)
+    assert free.returns_near(3.0, 5.0, 0.3)[0].size == 0  # nothing there

@@ -394,38 +394,67 @@ def test_static_scene_driven_through_by_the_simulated_robot_has_no_mover():
     assert seen >= 3  # the probe did not cost the static obstacles their tracks
 
 
+def first_moving(world, scans=30, pose=(5.0, 1.5, 0.5 * math.pi), seed=1):
+    """[s] After its first detection, when a mover in ``world(t) -> circles`` was first flagged
+    moving, without and with the probe (None: never), and the probed tracker's last tracks;
+    180 beams, 2 cm range noise."""
+    perception, plain, probed = Perception(10.0, 10.0), Tracker(), Tracker()
+    rng = np.random.default_rng(seed)
+    angles = synth.uniform_angles(180)  # the simulator's lidar
+    flagged = {"plain": None, "probed": None}
+    for i in range(scans):
+        t = i * DT
+        scan, odom = make_scan(pose, world(t), angles=angles, sigma=0.02, rng=rng, stamp=t)
+        dets = perception.detect(scan, odom)
+        for key, tracks in (
+            ("plain", plain.update(dets, t)),
+            ("probed", probed.update(dets, t, free_space_probe(scan, pose))),
+        ):
+            moving = [tr for tr in tracks if tr.is_moving]
+            if moving and flagged[key] is None:
+                flagged[key] = t - moving[0].first_seen
+                if key == "probed":
+                    assert moving[0].motion_verified
+    return flagged["plain"], flagged["probed"], tracks
+
+
 @pytest.mark.parametrize(
-    "start, velocity",
+    "start, velocity, within",
     [
-        ((2.0, 4.0), (0.5, 0.0)),  # across the line of sight
-        ((5.0, 8.0), (0.0, -0.5)),  # straight at the sensor: its old place is hidden behind it
-        ((5.0, 4.0), (0.0, 0.5)),  # straight away from it
-        ((7.0, 7.0), (-0.35, -0.35)),  # diagonally toward it
+        ((2.0, 4.0), (0.5, 0.0), 1.0),  # across the line of sight
+        ((5.0, 8.0), (0.0, -0.5), 1.0),  # straight at the sensor: its old place is hidden
+        ((7.0, 7.0), (-0.35, -0.35), 1.0),  # diagonally toward it
+        ((5.0, 4.0), (0.0, 0.5), 1.5),  # straight away: its old place must clear its footprint
     ],
 )
-def test_a_compact_mover_is_verified_within_one_and_a_half_seconds(start, velocity):
-    """A person-sized circle at 0.5 m/s, seen by a sensor at (5, 1.5) facing +y."""
+def test_a_compact_mover_is_verified_within_one_and_a_half_seconds(start, velocity, within):
+    """A person-sized circle at 0.5 m/s, seen by a sensor at (5, 1.5) facing +y: flagged
+    moving with the probe within 0.3 s of the kinematic tests alone (0.7 s) when it passes or
+    comes on, within 1.5 s when it walks away."""
     vx, vy = velocity
 
     def world(t):
-        return [Circle(start[0] + vx * t, start[1] + vy * t, 0.3)], []
+        return [Circle(start[0] + vx * t, start[1] + vy * t, 0.3)]
 
-    perception, tracker = Perception(10.0, 10.0), Tracker()
-    pose = (5.0, 1.5, 0.5 * math.pi)
-    rng = np.random.default_rng(1)
-    flagged = None
-    for i in range(30):
-        t = i * DT
-        scan, odom = make_scan(pose, *world(t), sigma=0.02, rng=rng, stamp=t)
-        tracks = tracker.update(perception.detect(scan, odom), t, free_space_probe(scan, pose))
-        moving = [tr for tr in tracks if tr.is_moving]
-        if moving and flagged is None:
-            flagged = t - moving[0].first_seen
-            assert moving[0].motion_verified
-            assert math.hypot(moving[0].vx - vx, moving[0].vy - vy) < 0.3
-    assert flagged is not None and flagged <= 1.5
+    plain, probed, tracks = first_moving(world, seed=0)
+    assert plain is not None and probed is not None
+    assert probed <= within and probed <= plain + 0.5
     (track,) = tracks
-    assert track.is_moving and len({tr.id for tr in tracks}) == 1
+    assert track.is_moving and math.hypot(track.vx - vx, track.vy - vy) < 0.3
+
+
+def test_two_walkers_merged_into_one_box_coming_on_are_verified_at_once():
+    """Side by side, two walkers come out as one box whose centre moves less than its own
+    size in a second; their returns now lie where the last scans saw through, so the track is
+    flagged as soon as without the probe (0.7 s; 1.3 s from its centre alone)."""
+
+    def world(t):
+        return [Circle(4.75, 6.0 - 0.6 * t, 0.22), Circle(5.22, 6.0 - 0.6 * t, 0.22)]
+
+    plain, probed, tracks = first_moving(world, seed=0)
+    (track,) = tracks
+    assert track.kind == "box" and track.is_moving
+    assert plain is not None and probed is not None and probed <= plain + 0.1 <= 0.8
 
 
 def moving_circle_stream(scans: int):

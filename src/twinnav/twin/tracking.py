@@ -25,9 +25,10 @@ keeps one track per physical obstacle:
   (:func:`~twinnav.twin.freespace.free_space_probe`), a track that passes the kinematic tests
   is ``is_moving`` only while the lidar has lately (``verify_time``) seen empty the place it was
   at a moment ago, or seen empty a moment ago the place it is at now (a mover coming straight
-  at the sensor hides its old place): a real mover leaves and enters free space, a sliding
-  centre stays on its object. Without a probe (never given one) the kinematic tests alone
-  decide, as before.
+  at the sensor hides its old place), or its returns now lie where a moment ago the lidar saw
+  through: a real mover leaves and enters free space, a sliding centre stays on its object.
+  Positions held only by occluded views or coasting are no evidence. Without a probe (never
+  given one) the kinematic tests alone decide, as before.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from typing import Literal
 
 import numpy as np
 
-from twinnav.twin.freespace import FreeSpace
+from twinnav.twin.freespace import FREE, FreeSpace
 from twinnav.twin.perception import DetectedObstacle
 
 __all__ = ["Track", "Tracker", "TrackerConfig"]
@@ -135,6 +136,16 @@ class TrackerConfig:
     """[m] A past position is probed once it lies farther than the track's circumradius plus
     this from its present centre: the probe looks at a disc of 0.1 m around the point with
     ~0.16 m of range slack, which must clear the obstacle's own surface."""
+
+    verify_min_returns: int = 3
+    """Returns of a track in the present scan that must lie where an earlier scan saw through
+    for it to have moved in. One or two on a static surface can: range noise beyond the slack
+    (5 cm noise), a dropout read as no return; a person within ~5 m shows three or more."""
+
+    verify_min_share: float = 0.3
+    """... and at least this share of its returns: a mover coming on or passing shows mostly
+    (half or more) returns where it was not; noise or a pose error on a large static object
+    puts one or two of a dozen beyond the slack."""
 
     verify_time: float = 1.0
     """[s] With a free-space probe, ``is_moving`` needs a probe within this long that saw the
@@ -355,34 +366,54 @@ class _State:
     ) -> None:
         """Free-space test of the track's motion, at ``stamp`` [s] when it was measured then.
 
-        It takes the latest remembered position clear of the present footprint (circumradius
-        plus ``verify_clearance``) and looks twice at that displacement: is the place the track
-        was at then seen empty now (``free``, this scan's probe), and was the place it is at now
-        seen empty then (that scan's probe in ``past``, by stamp: this is what sees a mover
-        coming straight at the sensor, its old place hidden behind it)? Either seen occupied:
-        what is there now was there then, evidence against motion (the verification is
-        cleared); otherwise either seen free: the track moved (verified at ``stamp``). Both
-        hidden, no such position, or a displacement faster than the velocity explains (twice
-        the speed plus ``moving_speed``: the fitted centre jumped to a new face or a merge, a
-        change of model, not motion): unchanged.
+        Three looks compare the present scan (``free``) with the scan of an earlier remembered
+        position (its probe in ``past``, by stamp):
+
+        * the place the track was at, clear of its present footprint (circumradius plus
+          ``verify_clearance``), is seen empty now: it left;
+        * the place it is at now was seen empty then (a mover coming straight at the sensor
+          hides its old place behind itself);
+        * at least ``verify_min_returns`` (and ``verify_min_share``) of the scan's returns on
+          the track now lie where the earlier scan saw through (compared with a position
+          ``verify_clearance`` back): it moved in. This needs no displacement beyond the
+          track's own size, so it also holds for a wide track (two walkers merged into a box).
+
+        Any look seen free: the track moved (verified at ``stamp``). Otherwise the track's old
+        or present place seen occupied: what is there now was there then, evidence against
+        motion (the verification is cleared). A displacement faster than the velocity explains
+        (twice the speed plus ``moving_speed``: the fitted centre jumped to a new face or a
+        merge, a change of model, not motion) is no evidence.
         """
         if not self.history or self.history[-1][0] != stamp:
             return  # coasting, or held by an occluded view: no new place to compare
         _, x, y = self.history[-1]
-        reach = self._radius() + cfg.verify_clearance
-        for hs, hx, hy in reversed(self.history):
+        radius = self._radius()
+        looks: list[bool | None] = []
+        left = self._earlier(x, y, stamp, radius + cfg.verify_clearance, cfg)
+        if left is not None:
+            hs, hx, hy = left
+            then = past.get(hs)
+            looks += [free(hx, hy), None if then is None else then(x, y)]
+        entered = self._earlier(x, y, stamp, cfg.verify_clearance, cfg)
+        if entered is not None:
+            looks.append(_moved_in(free, past.get(entered[0]), x, y, radius, cfg) or None)
+        if any(looks):
+            self.verified_at = stamp
+        elif any(seen is not None for seen in looks):
+            self.verified_at = -math.inf
+
+    def _earlier(
+        self, x: float, y: float, stamp: float, reach: float, cfg: TrackerConfig
+    ) -> tuple[float, float, float] | None:
+        """The latest remembered (stamp [s], x [m], y [m]) farther than ``reach`` [m] from the
+        present centre, or None (none, or got there by a jump the velocity does not explain)."""
+        explained = 2.0 * math.hypot(self.vx, self.vy) + cfg.moving_speed  # [m/s]
+        for entry in reversed(self.history):
+            hs, hx, hy = entry
             moved = math.hypot(x - hx, y - hy)
             if moved > reach:
-                explained = 2.0 * math.hypot(self.vx, self.vy) + cfg.moving_speed
-                if moved > explained * (stamp - hs):
-                    return
-                then = past.get(hs)
-                looks = (free(hx, hy), None if then is None else then(x, y))
-                if any(seen is not None and not seen for seen in looks):
-                    self.verified_at = -math.inf
-                elif any(looks):
-                    self.verified_at = stamp
-                return
+                return entry if moved <= explained * (stamp - hs) else None
+        return None
 
     def _radius(self) -> float:
         """[m] The snapshot's radius: the circle's, or the box's circumradius."""
@@ -591,6 +622,24 @@ class Tracker:
                 used_d.add(b)
                 pairs.append((a, b))
         return pairs
+
+
+def _moved_in(
+    now: FreeSpace, then: FreeSpace | None, x: float, y: float, radius: float, cfg: TrackerConfig
+) -> bool:
+    """Whether ``verify_min_returns`` of the present scan's returns within ``radius`` + 0.1 m of
+    ``(x, y)`` [m] lie where the earlier scan (probe ``then``) saw free space. Needs probes
+    that give returns and answer for many points (:class:`~twinnav.twin.freespace.
+    FreeSpaceProbe`); other probes give no such evidence."""
+    returns_near = getattr(now, "returns_near", None)
+    seen = getattr(then, "seen", None)
+    if returns_near is None or seen is None:
+        return False
+    qx, qy = returns_near(x, y, radius + 0.1)
+    if len(qx) < cfg.verify_min_returns:
+        return False
+    moved = int(np.count_nonzero(seen(qx, qy) == FREE))
+    return moved >= cfg.verify_min_returns and moved >= cfg.verify_min_share * len(qx)
 
 
 def _vote(det: DetectedObstacle) -> int:
