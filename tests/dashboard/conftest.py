@@ -109,7 +109,9 @@ class LiveTwin:
         sc = load_scenario("test-close")
         self.robot = SimulatedRobot(sc, "ideal", seed=0, config=nav)
         self.human = WebHuman()
-        retrain = RetrainSettings(worlds=2, max_episodes=6, max_seconds=20, episode_steps=60,
+        # enough agent episodes that the retraining outlasts the keys the test holds (an untrained
+        # agent collides within a few steps, and a person paces the loop at 10 Hz)
+        retrain = RetrainSettings(worlds=2, max_episodes=60, max_seconds=20, episode_steps=60,
                                   human_steps=30)  # fmt: skip
         settings = TwinSettings(method="hitl", max_steps=3000, max_retrainings=3, retrain=retrain)
         self.runtime = TwinRuntime(self.robot, sc.width, sc.height, sc.goal, agent, settings,
