@@ -391,7 +391,6 @@ def test_q_filter_clones_only_demo_rows_the_critic_rates_above_the_policy():
     assert out["losses/bc"] == pytest.approx(want, rel=1e-5)
 
 
-
 def test_a_schedule_may_switch_the_q_filter_and_a_state_dict_keeps_it():
     cfg = dataclasses.replace(TINY, policy_delay=1, bc_weight_start=1.0, bc_q_filter=True)
     agent = TD3(OBS, ACT, cfg)
@@ -407,6 +406,7 @@ def test_a_schedule_may_switch_the_q_filter_and_a_state_dict_keeps_it():
     assert not other.bc_q_filter
     agent.start_bc_schedule()  # back to the config's
     assert agent.bc_q_filter
+
 
 def test_behaviour_cloning_changes_the_actor_step_only_with_demo_rows():
     cfg = dataclasses.replace(TINY, policy_delay=1)

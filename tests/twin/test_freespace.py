@@ -2,30 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+import twinnav_tests_twin_synth as synth  # registered by conftest.py
 
 from twinnav.robots.base import Scan
 from twinnav.twin.freespace import FREE, HIDDEN, OCCUPIED, free_space_probe
 
-
-def _load_synth():
-    """tests/twin/synth.py under a private module name (tests are not a package here)."""
-    name = "twinnav_tests_twin_synth"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("synth.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-synth = _load_synth()
 Box, Circle, make_scan = synth.Box, synth.Circle, synth.make_scan
 
 POSE = (2.0, 5.0, 0.4)  # [m, m, rad] the sensor; yaw is not zero so the frames must be right

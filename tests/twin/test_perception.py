@@ -2,32 +2,17 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+import twinnav_tests_twin_synth as synth  # registered by conftest.py
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from twinnav.robots.base import Odometry, Scan
 from twinnav.twin.perception import DetectedObstacle, Perception, PerceptionConfig
 
-
-def _load_synth():
-    """tests/twin/synth.py under a private module name (tests are not a package here)."""
-    name = "twinnav_tests_twin_synth"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, Path(__file__).with_name("synth.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-synth = _load_synth()
 Box, Circle, make_scan = synth.Box, synth.Circle, synth.make_scan
 
 ARENA = (10.0, 10.0)

@@ -15,8 +15,9 @@ from twinnav.twin.retrain import Retrainer, RetrainSettings
 
 
 def _small_agent():
-    return TD3(24, 2, TD3Config(hidden=(32, 32), replay_size=5000, priority_size=5000,
-                                torch_threads=1))
+    return TD3(
+        24, 2, TD3Config(hidden=(32, 32), replay_size=5000, priority_size=5000, torch_threads=1)
+    )
 
 
 def _wall_ahead(n: int):
