@@ -2,6 +2,7 @@
 their own, on top of the agent's."""
 
 import numpy as np
+import pytest
 
 from twinnav.agent.config import TD3Config
 from twinnav.agent.td3 import TD3
@@ -129,3 +130,26 @@ def test_the_policy_is_validated_every_few_steps_as_well_as_every_few_episodes()
     assert not result.success and len(steps) >= 10
     # before the first step; after every 5th; once more as the budget runs out
     assert validations == [0, *range(5, len(steps) + 1, 5), len(steps)]
+
+
+def test_the_operator_is_told_the_mode_and_the_pose_of_the_world_they_drive():
+    agent = _small_agent()
+    sc = load_scenario("test-close")
+    core = NavCore(sc, 1)
+    core.reset(0)
+    settings = RetrainSettings(max_episodes=4, max_seconds=600, worlds=2, episode_steps=20,
+                               human_episodes=1)  # fmt: skip
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings)
+    human = ScriptedHuman(sc.width, sc.height)
+    seen = []
+    real_notify = human.notify
+
+    def notify(status):
+        seen.append(status)
+        real_notify(status)
+
+    human.notify = notify
+    r.run(core, human=human)
+    assert seen and all(st["mode"] == "HUMAN" and st["driver"] == "human" for st in seen)
+    start = core.poses[0]
+    assert seen[0]["pose"] == pytest.approx(tuple(start), abs=0.2)  # world 0 began at the halt

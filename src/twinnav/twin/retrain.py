@@ -367,6 +367,7 @@ class Retrainer:
 def _status(core: NavCore, t: float, episode: int, driver: str, i: int = 0) -> dict:
     static, boxes, moving = core.world.obstacles(i)
     return {
+        "mode": "HUMAN" if driver == "human" else "RETRAINING",  # the operator's display shows it
         "time": t,
         "episode": episode,
         "driver": driver,
