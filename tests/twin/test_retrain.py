@@ -31,6 +31,24 @@ def _wall_ahead(n: int):
     return core
 
 
+def _record_steps_and_validations(r):
+    """Wrap ``r``'s replay buffer and validation: per step the rows stored (count, demo
+    rows), and per validation how many steps had been stored by then."""
+    rows, validations = [], []
+    real_add, real_validate = r.replay.add, r.validate
+
+    def add(*tr, is_demo=False):
+        rows.append((len(tr[0]), int(np.sum(is_demo))))
+        return real_add(*tr, is_demo=is_demo)
+
+    def validate(source, snap):
+        validations.append(len(rows))
+        return real_validate(source, snap)
+
+    r.replay.add, r.validate = add, validate
+    return rows, validations
+
+
 def test_a_retraining_episode_that_breaks_the_clearance_floor_ends_as_a_collision():
     """With the look-ahead's 0.1 m margin, coming within 0.8 m ends the episode with the
     collision reward -- the kernel alone would carry on until 0.7 m."""
@@ -84,18 +102,7 @@ def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_v
                                human_episodes=1, validate_every=1000, validate_steps=0)  # fmt: skip
     sampler, replay, priority = rehearsal_buffers(agent, NavConfig(), steps=500)
     r = Retrainer(agent, sampler, replay, priority, settings=settings)
-    rows, validations = [], []
-    real_add, real_validate = replay.add, r.validate
-
-    def add(*tr, is_demo=False):
-        rows.append((len(tr[0]), int(np.sum(is_demo))))
-        return real_add(*tr, is_demo=is_demo)
-
-    def validate(source, snap):
-        validations.append(len(rows))
-        return real_validate(source, snap)
-
-    replay.add, r.validate = add, validate
+    rows, validations = _record_steps_and_validations(r)
     result = r.run(core, human=ScriptedHuman(sc.width, sc.height))
     human_eps = [e for e in result.per_episode if e["human"]]
     # the agent's two worlds and the human's one while the human may still help ...
@@ -114,18 +121,7 @@ def test_the_policy_is_validated_every_few_steps_as_well_as_every_few_episodes()
     settings = RetrainSettings(max_episodes=6, max_seconds=600, worlds=2, episode_steps=20,
                                validate_every=1000, validate_steps=5)  # fmt: skip
     r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings)
-    steps, validations = [], []
-    real_add, real_validate = r.replay.add, r.validate
-
-    def add(*tr, is_demo=False):
-        steps.append(1)
-        return real_add(*tr, is_demo=is_demo)
-
-    def validate(source, snap):
-        validations.append(len(steps))
-        return real_validate(source, snap)
-
-    r.replay.add, r.validate = add, validate
+    steps, validations = _record_steps_and_validations(r)
     result = r.run(_wall_ahead(1))
     assert not result.success and len(steps) >= 10
     # before the first step; after every 5th; once more as the budget runs out

@@ -9,6 +9,7 @@ Frames follow ROS REP 103/105: x forward, y left, yaw counter-clockwise positive
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -28,6 +29,24 @@ class Scan:
     ranges: np.ndarray  # [m] shape (B,)
     range_min: float = 0.05  # [m]
     range_max: float = 10.0  # [m]
+
+
+def scan_arrays(scan: Scan) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+    """``(angles, ranges, range_min, range_max)`` of a scan as its readers need them: float
+    arrays, flattened and cut to one length; a non-finite ``range_min`` read as 0 m, a NaN
+    ``range_max`` as no limit. None if the fields are not numbers at all (a malformed message).
+    """
+    try:
+        angles = np.asarray(scan.angles, dtype=float).ravel()
+        ranges = np.asarray(scan.ranges, dtype=float).ravel()
+        r_min = float(scan.range_min)
+        r_max = float(scan.range_max)
+    except (TypeError, ValueError):
+        return None
+    n = min(angles.size, ranges.size)
+    r_min = r_min if math.isfinite(r_min) else 0.0
+    r_max = r_max if not math.isnan(r_max) else math.inf
+    return angles[:n], ranges[:n], r_min, r_max
 
 
 @dataclass(frozen=True, slots=True)

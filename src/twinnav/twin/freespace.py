@@ -29,7 +29,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from twinnav.robots.base import Scan
+from twinnav.robots.base import Scan, scan_arrays
 
 __all__ = [
     "FREE",
@@ -153,18 +153,13 @@ def free_space_probe(
     """
     try:
         x0, y0, yaw = (float(v) for v in pose)
-        angles = np.asarray(scan.angles, dtype=float).ravel()
-        ranges = np.asarray(scan.ranges, dtype=float).ravel()
-        r_min = float(scan.range_min)
-        r_max = float(scan.range_max)
     except (TypeError, ValueError):
         return never_seen
-    if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(yaw)):
+    arrays = scan_arrays(scan)
+    if arrays is None or not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(yaw)):
         return never_seen
-    n = min(angles.size, ranges.size)
-    angles, ranges = angles[:n], ranges[:n]
-    r_min = r_min if math.isfinite(r_min) and r_min > 0.0 else 0.0
-    r_max = r_max if not math.isnan(r_max) and r_max > 0.0 else math.inf
+    angles, ranges, r_min, r_max = arrays
+    r_min, r_max = max(r_min, 0.0), (r_max if r_max > 0.0 else math.inf)
     with np.errstate(invalid="ignore"):
         valid = np.isfinite(angles) & ~np.isnan(ranges) & (ranges > 0.0) & (ranges >= r_min)
     if not valid.any():

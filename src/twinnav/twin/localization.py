@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from twinnav.robots.base import Odometry, Scan
+from twinnav.robots.base import Odometry, Scan, scan_arrays
 
 
 @dataclass(frozen=True)
@@ -91,14 +91,10 @@ class WallLocalizer:
 
     def _match(self, scan: Scan, pose) -> tuple[float, float, float] | None:
         cfg = self.config
-        try:
-            a = np.asarray(scan.angles, dtype=float).ravel()
-            r = np.asarray(scan.ranges, dtype=float).ravel()
-            r_max = float(scan.range_max)
-        except (TypeError, ValueError):
+        arrays = scan_arrays(scan)
+        if arrays is None:
             return None
-        n = min(a.size, r.size)
-        a, r = a[:n], r[:n]
+        a, r, _, r_max = arrays
         with np.errstate(invalid="ignore"):
             ok = np.isfinite(a) & np.isfinite(r) & (r > 0.0) & (r < 0.98 * r_max)
         if np.count_nonzero(ok) < cfg.min_points:

@@ -51,7 +51,7 @@ from typing import Literal
 
 import numpy as np
 
-from twinnav.robots.base import Odometry, Scan
+from twinnav.robots.base import Odometry, Scan, scan_arrays
 
 __all__ = ["DetectedObstacle", "Perception", "PerceptionConfig"]
 
@@ -274,19 +274,10 @@ class Perception:
     def _points(self, scan: Scan, pose: tuple[float, float, float]) -> _Sweep | None:
         """The sorted valid returns and the kept clusters' points (steps 1-5)."""
         c = self.config
-        try:
-            angles = np.asarray(scan.angles, dtype=float).ravel()
-            ranges = np.asarray(scan.ranges, dtype=float).ravel()
-            r_min = float(scan.range_min)
-            r_max = float(scan.range_max)
-        except (TypeError, ValueError):
+        arrays = scan_arrays(scan)
+        if arrays is None or arrays[0].size < c.min_points:
             return None
-        n = min(angles.size, ranges.size)
-        if n < c.min_points:
-            return None
-        angles, ranges = angles[:n], ranges[:n]
-        r_min = r_min if math.isfinite(r_min) else 0.0
-        r_max = r_max if not math.isnan(r_max) else math.inf
+        angles, ranges, r_min, r_max = arrays
         with np.errstate(invalid="ignore"):
             valid = (
                 np.isfinite(angles)
