@@ -128,6 +128,32 @@ def test_the_policy_is_validated_every_few_steps_as_well_as_every_few_episodes()
     assert validations == [0, *range(5, len(steps) + 1, 5), len(steps)]
 
 
+def test_a_long_validation_rollout_buys_a_longer_wait_before_the_next():
+    """The next validation waits max(validate_steps, ceil(rollout steps * validate_wait))
+    training steps, so validating stays a bounded share of the time."""
+    agent = _small_agent()
+    settings = RetrainSettings(max_episodes=6, max_seconds=600, worlds=2, episode_steps=20,
+                               validate_every=1000, validate_steps=1, validate_wait=0.25)  # fmt: skip
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings,
+                  margin=0.1)  # fmt: skip
+    steps, validations = _record_steps_and_validations(r)
+    lengths = []
+    recorded = r.validate
+
+    def validate(source, snap):
+        ok, k = recorded(source, snap)
+        lengths.append(k)
+        return ok, k
+
+    r.validate = validate
+    result = r.run(_wall_ahead(1))
+    assert not result.success and len(validations) > 3
+    gaps = np.diff(validations[:-1]).tolist()  # the last validation is the budget's
+    expected = [max(1, int(np.ceil(k * 0.25))) for k in lengths[:-2]]
+    assert gaps == expected
+    assert max(expected) > 1  # the rollouts here run 10-20 steps before the floor stops them
+
+
 def test_the_operator_is_told_the_mode_and_the_pose_of_the_world_they_drive():
     agent = _small_agent()
     sc = load_scenario("test-close")

@@ -228,24 +228,77 @@ def test_the_twin_localises_against_the_walls_and_the_baseline_drifts():
     assert errors["td3", True] > 0.1  # the baseline drives on raw odometry
 
 
-def test_retraining_from_inside_a_mirrored_obstacle_stops_at_once():
-    from twinnav.agent.config import TD3Config
-    from twinnav.agent.td3 import TD3
+def _robot_near_a_circle(clearance: float, yaw: float = 0.0):
+    """A robot with a circle (radius 0.3 m) this close ahead (yaw 0: facing it), its goal
+    beyond."""
     from twinnav.envs.core import NavCore
-    from twinnav.experiments.missions import rehearsal_buffers
     from twinnav.sim.layout import Layout
     from twinnav.sim.scenario import Circle, Scenario
+
+    robot, goal = (3.0, 4.0, yaw), (8.0, 6.5)
+    core = NavCore(Scenario("inside", 10.0, 8.0, robot, goal), 1)
+    core.reset(0, Layout((Circle(3.0 + clearance + 0.3, 4.0, 0.3),), (), (), robot, goal))
+    assert core.clearance[0] == pytest.approx(clearance)
+    return core
+
+
+def test_retraining_from_deep_inside_a_mirrored_obstacle_stops_at_once():
+    from twinnav.agent.config import TD3Config
+    from twinnav.agent.td3 import TD3
+    from twinnav.experiments.missions import rehearsal_buffers
     from twinnav.twin.retrain import Retrainer
 
     agent = TD3(24, 2, TD3Config(hidden=(16, 16), replay_size=2000, priority_size=2000))
-    robot, goal = (3.0, 4.0, 0.0), (8.0, 4.0)
-    core = NavCore(Scenario("inside", 10.0, 8.0, robot, goal), 1)
-    core.reset(0, Layout((Circle(3.8, 4.0, 0.3),), (), (), robot, goal))  # 0.5 m: under 0.7
-    assert core.clearance[0] < core.config.collision_distance
-    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200))
-    result = r.run(core)
-    assert not result.success and result.episodes == 0 and result.updates == 0
-    assert "inside the collision distance" in result.reason
+    buffers = rehearsal_buffers(agent, NavConfig(), steps=200)
+    # 0.5 m: under the collision distance (0.7 m) by more than the escape band (0.15 m)
+    for band in (0.0, 0.15):
+        r = Retrainer(agent, *buffers, margin=0.1, escape_band=band)
+        result = r.run(_robot_near_a_circle(0.5))
+        assert not result.success and result.episodes == 0 and result.updates == 0
+        assert "inside the collision distance" in result.reason
+
+
+def test_a_robot_slightly_inside_the_collision_distance_retrains_to_leave():
+    """0.62 m: 8 cm inside the collision distance (a mirrored obstacle a little too close),
+    the circle behind the robot. With the escape band the episodes run -- ending as a collision
+    only by coming closer -- and the policy learns; without it every episode would collide at
+    its first step."""
+    from twinnav.agent.config import TD3Config
+    from twinnav.agent.td3 import TD3
+    from twinnav.experiments.missions import rehearsal_buffers
+    from twinnav.twin.retrain import Retrainer, RetrainSettings
+
+    agent = TD3(24, 2, TD3Config(hidden=(16, 16), replay_size=2000, priority_size=2000))
+    settings = RetrainSettings(max_episodes=16, max_seconds=60, worlds=4, episode_steps=30)
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings,
+                  margin=0.1, escape_band=0.15)  # fmt: skip
+    result = r.run(_robot_near_a_circle(0.62, yaw=np.pi))
+    assert result.updates > 0 and result.per_episode
+    assert any(e["outcome"] != "collision" for e in result.per_episode)
+    # without the band: nothing to learn from there
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings,
+                  margin=0.1)  # fmt: skip
+    assert r.run(_robot_near_a_circle(0.62, yaw=np.pi)).updates == 0
+
+
+def test_the_look_ahead_lets_a_robot_inside_the_collision_distance_back_away_not_closer():
+    from twinnav.twin.safety import collision_threshold, lookahead
+
+    assert collision_threshold(1.0, 0.7, 0.15) == 0.7
+    assert collision_threshold(0.62, 0.7, 0.15) == pytest.approx(0.60)
+    assert collision_threshold(0.5, 0.7, 0.15) is None
+    core = _robot_near_a_circle(0.62)
+    back, ahead = FixedPolicy(-0.5, 0.0), FixedPolicy(0.3, 0.0)
+    assert lookahead(core, back.act, 15, margin=0.1).risk is not None  # no band: collides now
+    away = lookahead(core, back.act, 15, margin=0.1, escape_band=0.15)
+    assert away.risk is None and away.predicted_min_clearance >= 0.6
+    closer = lookahead(core, ahead.act, 15, margin=0.1, escape_band=0.15)
+    assert closer.risk is not None and closer.risk.startswith("predicted collision")
+    # the look-ahead leaves the twin as it found it, its collision distance included
+    from twinnav.sim.kernels import P_COLL
+
+    assert core.params[P_COLL] == core.config.collision_distance
+    assert core.clearance[0] == pytest.approx(0.62)
 
 
 def test_clearance_floor_keeps_the_margin_but_lets_a_close_robot_drive_away():

@@ -125,6 +125,11 @@ class NavCore:
 
     # -- direct control (the twin) --------------------------------------------------------------
 
+    def set_collision_distance(self, distance: float) -> None:
+        """The clearance [m] under which a step collides, in every world (``config``'s by
+        default; the twin lowers it for a robot that must first leave a too-close spot)."""
+        self.params[kernels.P_COLL] = float(distance)
+
     def set_pose(self, i: int, x: float, y: float, yaw: float) -> None:
         self.poses[i] = (x, y, kernels.wrap_angle(yaw))
 

@@ -9,11 +9,13 @@ stops there. Then copies of it retrain as TD3DT (no human) and with the scripted
 wall clock, for both): whether a retraining validates after 100 or after 1,000 updates is much
 a matter of its exploration noise, so one run per halt says little. Reported: every paired
 halt-to-resume time (a retraining that runs out of budget counts its full budget), the medians
-of each method and their ratio (``speedup``), the 90th percentiles, and how often each
+of each method and their ratio (``speedup``), the same for the updates to resume (which do not
+depend on the machine's load: ``speedup_updates``), the 90th percentiles, and how often each
 validated. A halt at which the
-twin's robot is already inside the collision distance of a mirrored obstacle (a perception
-artefact: the physical robot has not collided) cannot be retrained -- every episode would end at
-its first step -- and is listed apart (``halt_inside_obstacle``), not timed.
+twin's robot is deep inside the collision distance of a mirrored obstacle (more than the safety
+check's ``escape_band``; a perception artefact: the physical robot has not collided) cannot be
+retrained -- every episode would end at its first step -- and is listed apart
+(``halt_inside_obstacle``), not timed.
 
 It also reports how far the retrained policy's actions stay from the human's on the states the
 human demonstrated (0 would be a copy: the paper's "does not overly focus on human-like
@@ -89,7 +91,10 @@ def retrain_from(halt: dict, method: str, seed: int, settings=None):
     source.restore(0, halt["snapshot"])
     human = _human(method, "scripted", halt["scenario"], seed)
     # validation keeps the safety check's margin, as in a mission
-    retrainer = Retrainer(agent, sampler, replay, priority, settings, seed, SafetySettings().margin)
+    safety = SafetySettings()
+    retrainer = Retrainer(
+        agent, sampler, replay, priority, settings, seed, safety.margin, safety.escape_band
+    )
     return retrainer.run(source, human=human)
 
 
@@ -113,13 +118,16 @@ def run(
 
     from twinnav.experiments.missions import load_pretrained
     from twinnav.twin.retrain import RetrainSettings
+    from twinnav.twin.safety import SafetySettings, collision_threshold
 
     torch.set_num_threads(1)  # as in a mission: the control loop shares the machine
     settings = settings or RetrainSettings()
+    safety = SafetySettings()
     budget = settings.max_seconds
     pre = load_pretrained(model)
     warm = False
     times = {"td3dt": [], "hitl": []}
+    counts = {"td3dt": [], "hitl": []}  # updates to resume (a budget out: its updates so far)
     validated = {"td3dt": [], "hitl": []}
     pairs = []
     human_steps = []
@@ -134,7 +142,8 @@ def run(
                 log(f"{sc:12s} seed {seed}: no halt that needed learning")
                 continue
             row = {"scenario": sc, "seed": seed, "halt_time_s": round(halt["time_s"], 2)}
-            if halt["clearance_m"] < halt["nav"].collision_distance:
+            limit = halt["nav"].collision_distance
+            if collision_threshold(halt["clearance_m"], limit, safety.escape_band) is None:
                 # nothing to learn from there (each episode would collide at once): counted apart
                 inside.append(f"{sc}/{seed}")
                 log(f"{sc:12s} seed {seed}: halt with the twin's robot inside an obstacle")
@@ -149,6 +158,7 @@ def run(
                     # a retraining that gives up early (its episode budget) costs the full time
                     took = res.seconds if res.success else max(res.seconds, budget)
                     times[method].append(took)
+                    counts[method].append(res.updates)
                     validated[method].append(res.success)
                     row[method] = {
                         "seconds": round(took, 2),
@@ -173,6 +183,7 @@ def run(
                 )
     med = {m: float(np.median(v)) if v else None for m, v in times.items()}
     p90 = {m: float(np.percentile(v, 90)) if v else None for m, v in times.items()}
+    med_u = {m: float(np.median(v)) if v else None for m, v in counts.items()}
     out = {
         "scenarios": list(scenarios),
         "seeds": seeds,
@@ -181,6 +192,11 @@ def run(
         "hitl_median_s": med["hitl"],
         "td3dt_median_s": med["td3dt"],
         "speedup": (med["td3dt"] / med["hitl"]) if med["hitl"] and med["td3dt"] else None,
+        "hitl_median_updates": med_u["hitl"],
+        "td3dt_median_updates": med_u["td3dt"],
+        "speedup_updates": (
+            med_u["td3dt"] / med_u["hitl"] if med_u["hitl"] and med_u["td3dt"] else None
+        ),
         "hitl_p90_s": p90["hitl"],
         "td3dt_p90_s": p90["td3dt"],
         "halts": len({(r["scenario"], r["seed"]) for r in pairs}),
@@ -198,6 +214,7 @@ def run(
         f"{out['halts']} halts x {repeats} retrainings each way: median halt-to-resume hitl "
         f"{_s(med['hitl'])}, td3dt {_s(med['td3dt'])}, speedup "
         + (f"{out['speedup']:.2f}x" if out["speedup"] else "n/a")
+        + f" (updates: hitl {_n(med_u['hitl'])}, td3dt {_n(med_u['td3dt'])})"
         + f"; 90th percentile hitl {_s(p90['hitl'])}, td3dt {_s(p90['td3dt'])}"
         + f"; validated hitl {out['hitl_validated']}, td3dt {out['td3dt_validated']}"
         + f" of {len(pairs)}"
@@ -213,6 +230,10 @@ def run(
 
 def _s(x):
     return "n/a" if x is None else f"{x:.1f} s"
+
+
+def _n(x):
+    return "n/a" if x is None else f"{x:.0f}"
 
 
 def main(args) -> int:

@@ -5,12 +5,21 @@ in ``worlds`` parallel copies. TD3 keeps learning with the pre-training replay a
 buffers (kept, not reset: that is what guards against catastrophic forgetting). Retraining ends
 when a deterministic validation rollout from the snapshot reaches the goal without a collision,
 or when its budget (episodes, wall time) runs out. The rollout runs every ``validate_every``
-episodes and every ``validate_steps`` steps, so the robot resumes soon after the policy works.
+episodes and, between those, as often as its cost allows: a rollout is cheap (one world, no
+gradients: about 0.1 ms a step against about 12 ms for a training step of 8 worlds and 4
+updates), so the next one waits ``validate_steps`` training steps, or longer after a long
+rollout (``validate_wait`` training steps per rollout step), which keeps validating under about
+half of the time even when every rollout runs to its step limit. The robot resumes as soon as
+the policy works, not at the next round number of steps -- and how soon that is tells the
+methods apart: most halts need only tens of updates.
 
 With a ``margin`` (the safety check's), the validation refuses a rollout that comes closer than
 the collision distance plus the margin (:class:`~twinnav.twin.safety.ClearanceFloor`), and the
 retraining episodes keep the same floor: breaking it ends an episode as a collision. Otherwise
-the agent would learn ways the safety check then refuses.
+the agent would learn ways the safety check then refuses. A twin robot up to ``escape_band``
+inside the collision distance (the mirrored obstacle a few cm closer than the real one) learns
+to leave: its rollouts collide only by coming closer
+(:func:`~twinnav.twin.safety.collision_threshold`).
 
 A human (or the scripted stand-in) drives a world of their own, world 0, beside the ``worlds``
 agent worlds, during the first ``human_steps`` steps of each of the first ``human_episodes``
@@ -42,7 +51,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from twinnav.envs.core import NavCore
-from twinnav.twin.safety import ClearanceFloor
+from twinnav.twin.safety import ClearanceFloor, collision_threshold
 
 
 @runtime_checkable
@@ -68,7 +77,8 @@ class RetrainSettings:
     noise: float = 0.3  # exploration std in action units
     utd: float = 0.5  # gradient updates per environment step
     validate_every: int = 8  # episodes between validation rollouts ...
-    validate_steps: int = 25  # ... and steps between them (0: only by episodes)
+    validate_steps: int = 1  # ... and at least this many steps between them (0: by episodes)
+    validate_wait: float = 0.01  # training steps a validation waits per step it rolled out
     human_steps: int = 30  # steps of each human-assisted episode a human may drive
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
     demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
@@ -104,9 +114,11 @@ class Retrainer:
         settings: RetrainSettings | None = None,
         seed: int = 0,
         margin: float = 0.0,
+        escape_band: float = 0.0,
     ):
         self.agent = agent
         self.margin = float(margin)  # [m] validation keeps this beyond the collision distance
+        self.escape_band = float(escape_band)  # [m] how far inside it the robot may leave
         self.sampler = sampler
         self.replay = replay
         self.priority = priority
@@ -128,9 +140,14 @@ class Retrainer:
         core.max_steps[0] = self.s.episode_steps * 2
         limit = core.config.collision_distance + self.margin
         floor = ClearanceFloor(float(core.clearance[0]), limit)
+        threshold = self._threshold(float(core.clearance[0]), core.config)
+        if threshold is None:
+            return False, 0
+        core.set_collision_distance(threshold)
+        keep_floor = self.margin > 0.0 or threshold < core.config.collision_distance
         for k in range(int(core.max_steps[0])):
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
-            if self.margin > 0.0 and not reached[0] and not floor.ok(float(core.clearance[0])):
+            if keep_floor and not reached[0] and not floor.ok(float(core.clearance[0])):
                 return False, k + 1
             if term[0] or trunc[0]:
                 return bool(reached[0]), k + 1
@@ -157,8 +174,9 @@ class Retrainer:
                 vsteps,
                 "the policy already reaches the goal from here",
             )
-        if float(source.clearance[0]) < source.config.collision_distance:
-            # every episode from here would end at its first step: nothing can be learnt
+        threshold = self._threshold(float(source.clearance[0]), source.config)
+        if threshold is None:
+            # contact in the twin: every episode from here would end at its first step
             return RetrainResult(
                 False,
                 0,
@@ -166,7 +184,8 @@ class Retrainer:
                 time.perf_counter() - t0,
                 0,
                 vsteps,
-                "the twin's robot is inside the collision distance of a mirrored obstacle",
+                "the twin's robot is inside the collision distance of a mirrored obstacle "
+                f"(more than {self.escape_band:g} m: contact in the twin)",
             )
         if human is not None and s.demo_bc_weight > 0 and hasattr(self.agent, "start_bc_schedule"):
             # the decay counts from now: a pre-trained agent's update counter is far past it
@@ -177,6 +196,8 @@ class Retrainer:
         h = 1 if human is not None else 0
         n = s.worlds + h
         core = NavCore([source.scenarios[0]] * n, n, source.config)
+        core.set_collision_distance(threshold)
+        keep_floor = self.margin > 0.0 or threshold < source.config.collision_distance
         self._starts = []  # per world: where its present episode began
         self._floors = []
         for i in range(n):
@@ -197,6 +218,7 @@ class Retrainer:
         credit = 0.0
         next_validation = s.validate_every
         step_no = 0
+        next_check = self._next_check(0, vsteps)
         per_episode = []
         returns = np.zeros(n)
         reason = "budget exhausted"
@@ -225,7 +247,7 @@ class Retrainer:
                     if human_total > 1:  # the first one is the halt itself
                         self._demo_starts.append(core.snapshot(0))
             next_obs, reward, term, trunc, collided, reached = core.step(actions)
-            if self.margin > 0.0:
+            if keep_floor:
                 term, collided, reward = self._floor_breaks(core, term, collided, reached, reward)
             sim_time += core.config.dt
             returns += reward
@@ -246,7 +268,7 @@ class Retrainer:
                 updates += 1
                 credit -= 1.0
             step_no += 1
-            check = s.validate_steps > 0 and step_no % s.validate_steps == 0
+            check = s.validate_steps > 0 and step_no >= next_check
             for i in np.flatnonzero((term | trunc) & live):
                 outcome = "success" if reached[i] else "collision" if collided[i] else "timeout"
                 is_human = bool(i < h)
@@ -290,6 +312,7 @@ class Retrainer:
                 if ok:
                     reason = "validated"
                     break
+                next_check = self._next_check(step_no, vsteps)
             stop = abort() if abort is not None else None
             if stop:
                 ok, reason = False, f"aborted: {stop}"
@@ -318,6 +341,16 @@ class Retrainer:
             gap_before,
             gap_after,
         )
+
+    def _threshold(self, clearance: float, config) -> float | None:
+        """The collision threshold of rollouts from a state with this clearance (None: none)."""
+        return collision_threshold(clearance, config.collision_distance, self.escape_band)
+
+    def _next_check(self, step_no: int, rollout_steps: int) -> int:
+        """The training step at which the next validation is due, after one at ``step_no`` that
+        rolled out ``rollout_steps`` steps (a long rollout buys a longer wait)."""
+        wait = max(self.s.validate_steps, int(np.ceil(rollout_steps * self.s.validate_wait)))
+        return step_no + wait
 
     def _floor_breaks(self, core, term, collided, reached, reward):
         """End an episode that breaks its :class:`ClearanceFloor` as a collision.

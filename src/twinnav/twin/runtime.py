@@ -130,7 +130,14 @@ class TwinRuntime:
                 raise ValueError("twin retraining needs the replay and priority buffers")
             sampler, replay, priority = buffers
             self.retrainer = Retrainer(
-                agent, sampler, replay, priority, self.s.retrain, seed, self.s.safety.margin
+                agent,
+                sampler,
+                replay,
+                priority,
+                self.s.retrain,
+                seed,
+                self.s.safety.margin,
+                self.s.safety.escape_band,
             )
         self.on_cycle = on_cycle
         # the TD3 baseline drives on raw odometry; the twin localises against its known walls

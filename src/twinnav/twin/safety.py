@@ -11,6 +11,14 @@ Risk is any of (the paper's, made concrete):
   retraining just solved (the look-ahead still guards every step of it);
 * **no progress**: the goal distance has not shrunk by ``progress_m`` for ``no_progress_s``;
 * **stale data**: no scan or odometry for ``stale_after_s`` (0.3 s).
+
+A twin whose robot is already inside the collision distance of a mirrored obstacle while the
+physical robot is not (the mirrored world is a few cm off the real one) would report a collision
+at every step it looks ahead, and no retraining could start from there. Up to ``escape_band``
+inside, the look-ahead, the retraining and its validation therefore let the robot *leave*: a
+step collides only if it comes closer than it already is (:func:`collision_threshold`), and the
+:class:`ClearanceFloor` then demands the margin again once it has been regained. Deeper inside is
+contact in the twin: a halt for the operator.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ class SafetySettings:
     progress_m: float = 0.5  # [m]
     stale_after_s: float = 0.3  # [s]
     margin: float = 0.1  # [m] look-ahead keeps this much beyond the collision distance
+    escape_band: float = 0.15  # [m] this far inside the collision distance the robot may leave
 
 
 @dataclass
@@ -73,7 +82,8 @@ class SafetyCheck:
         distance = float(core.goal_distance[0])
         if clearance > s.retrain_clearance + s.rearm_margin:
             self.clearance_armed = True
-        verdict = lookahead(core, policy, max(1, int(round(s.horizon_s / dt))), s.margin)
+        steps = max(1, int(round(s.horizon_s / dt)))
+        verdict = lookahead(core, policy, steps, s.margin, s.escape_band)
         if verdict.risk is not None:
             return verdict
         if self.clearance_armed and clearance < s.retrain_clearance:
@@ -86,13 +96,31 @@ class SafetyCheck:
         return verdict
 
 
+FLOOR_SLACK = 0.02  # [m] wobble a rollout may show while it follows a contour
+
+
+def collision_threshold(
+    clearance: float, collision_distance: float, band: float, slack: float = FLOOR_SLACK
+) -> float | None:
+    """The clearance under which a rollout from a state with ``clearance`` collides.
+
+    The collision distance; for a state up to ``band`` inside it, a little under the present
+    clearance (the robot may drive away, not closer); None deeper inside (nothing to try).
+    """
+    if clearance >= collision_distance:
+        return collision_distance
+    if clearance < collision_distance - band:
+        return None
+    return clearance - slack
+
+
 class ClearanceFloor:
     """The clearance a rollout must keep: ``limit`` (collision distance plus margin), or, for a
     rollout that starts closer than that, no closer than it has been since -- so a robot that is
     already near an obstacle may drive away from it. ``slack`` absorbs a few mm of wobble while
     it follows a contour."""
 
-    def __init__(self, start: float, limit: float, slack: float = 0.02):
+    def __init__(self, start: float, limit: float, slack: float = FLOOR_SLACK):
         self.limit, self.slack = limit, slack
         self.floor = min(limit, start)
 
@@ -103,13 +131,19 @@ class ClearanceFloor:
         return True
 
 
-def lookahead(core: NavCore, policy, steps: int, margin: float = 0.0) -> Verdict:
+def lookahead(
+    core: NavCore, policy, steps: int, margin: float = 0.0, escape_band: float = 0.0
+) -> Verdict:
     """Roll world 0 forward ``steps`` steps with the policy, then restore it exactly.
 
     A step that collides, or breaks the :class:`ClearanceFloor` of the collision distance plus
-    ``margin``, is a risk.
+    ``margin``, is a risk. From up to ``escape_band`` inside the collision distance a step
+    collides only when it comes closer (:func:`collision_threshold`).
     """
-    floor = ClearanceFloor(float(core.clearance[0]), core.config.collision_distance + margin)
+    distance = core.config.collision_distance
+    floor = ClearanceFloor(float(core.clearance[0]), distance + margin)
+    threshold = collision_threshold(float(core.clearance[0]), distance, escape_band)
+    core.set_collision_distance(distance if threshold is None else threshold)
     snap = core.snapshot(0)
     path = []
     min_clear = float(core.clearance[0])
@@ -129,4 +163,5 @@ def lookahead(core: NavCore, policy, steps: int, margin: float = 0.0) -> Verdict
                 break
     finally:
         core.restore(0, snap)
+        core.set_collision_distance(distance)
     return Verdict(risk, path, min_clear, reached)
