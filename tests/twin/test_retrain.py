@@ -133,7 +133,8 @@ def test_a_long_validation_rollout_buys_a_longer_wait_before_the_next():
     training steps, so validating stays a bounded share of the time."""
     agent = _small_agent()
     settings = RetrainSettings(max_episodes=6, max_seconds=600, worlds=2, episode_steps=20,
-                               validate_every=1000, validate_steps=1, validate_wait=0.25)  # fmt: skip
+                               validate_every=1000, validate_steps=1,
+                               validate_wait=0.25)  # fmt: skip
     r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings,
                   margin=0.1)  # fmt: skip
     steps, validations = _record_steps_and_validations(r)
@@ -152,6 +153,28 @@ def test_a_long_validation_rollout_buys_a_longer_wait_before_the_next():
     expected = [max(1, int(np.ceil(k * 0.25))) for k in lengths[:-2]]
     assert gaps == expected
     assert max(expected) > 1  # the rollouts here run 10-20 steps before the floor stops them
+
+
+def test_episodes_that_end_at_once_do_not_use_up_the_budget():
+    """The budget is experience: ``max_episodes`` full-length episodes' worth of agent steps.
+    A robot 0.75 m from a wall (inside the 0.8 m floor) that an untrained policy drives on into
+    it ends nearly every episode at its first step; those must not end the retraining after a
+    handful of steps."""
+    agent = _small_agent()
+    robot, goal = (4.45, 4.0, 0.0), (8.0, 4.0)
+    core = NavCore(Scenario("wall", 10.0, 8.0, robot, goal), 1, NavConfig())
+    core.reset(0, Layout((), (Box(5.4, 4.0, 0.4, 3.0, 0.0),), (), robot, goal))  # face at 5.2
+    assert core.clearance[0] == pytest.approx(0.75, abs=0.01)
+    settings = RetrainSettings(max_episodes=10, max_seconds=600, worlds=2, episode_steps=20,
+                               noise=0.05)  # fmt: skip
+    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings,
+                  margin=0.1)  # fmt: skip
+    steps, _ = _record_steps_and_validations(r)
+    result = r.run(core)
+    assert not result.success and result.reason == "budget exhausted"
+    assert result.episodes > 3 * settings.max_episodes  # many short episodes ...
+    # ... and the budget spent in steps: 10 episodes x 20 steps over 2 worlds
+    assert len(steps) == settings.max_episodes * settings.episode_steps // settings.worlds
 
 
 def test_the_operator_is_told_the_mode_and_the_pose_of_the_world_they_drive():

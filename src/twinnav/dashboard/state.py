@@ -173,6 +173,7 @@ def _retrain_block(runtime, history: History | None, active: bool) -> dict:
             "updates": int(st.get("updates", 0)),
             "seconds": _f(seconds),
             "max_episodes": runtime.s.retrain.max_episodes,
+            "budget_used": _f(st.get("budget_used")),  # share of the experience budget
             "max_seconds": _f(runtime.s.retrain.max_seconds),
         }
     if runtime.retrainings:

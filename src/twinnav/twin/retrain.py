@@ -4,14 +4,16 @@ Episodes start from the snapshot of the twin taken at the halt (pose, goal, mirr
 in ``worlds`` parallel copies. TD3 keeps learning with the pre-training replay and priority
 buffers (kept, not reset: that is what guards against catastrophic forgetting). Retraining ends
 when a deterministic validation rollout from the snapshot reaches the goal without a collision,
-or when its budget (episodes, wall time) runs out. The rollout runs every ``validate_every``
-episodes and, between those, as often as its cost allows: a rollout is cheap (one world, no
-gradients: about 0.1 ms a step against about 12 ms for a training step of 8 worlds and 4
-updates), so the next one waits ``validate_steps`` training steps, or longer after a long
-rollout (``validate_wait`` training steps per rollout step), which keeps validating under about
-half of the time even when every rollout runs to its step limit. The robot resumes as soon as
-the policy works, not at the next round number of steps -- and how soon that is tells the
-methods apart: most halts need only tens of updates.
+or when its budget runs out: wall time, and experience (``max_episodes`` full-length episodes'
+worth of agent steps, so that episodes which end at once -- a policy driving straight into the
+clearance floor -- do not use it up before anything has been learnt). The rollout runs every
+``validate_every`` episodes and, between those, as often as its cost allows: a rollout is cheap
+(one world, no gradients: about 0.1 ms a step against about 12 ms for a training step of 8
+worlds and 4 updates), so the next one waits ``validate_steps`` training steps, or longer after
+a long rollout (``validate_wait`` training steps per rollout step), which keeps validating
+under about half of the time even when every rollout runs to its step limit. The robot resumes
+as soon as the policy works, not at the next round number of steps -- and how soon that is
+tells the methods apart: most halts need only tens of updates.
 
 With a ``margin`` (the safety check's), the validation refuses a rollout that comes closer than
 the collision distance plus the margin (:class:`~twinnav.twin.safety.ClearanceFloor`), and the
@@ -71,7 +73,7 @@ class HumanInput(Protocol):
 @dataclass
 class RetrainSettings:
     worlds: int = 8  # parallel episodes from the snapshot
-    max_episodes: int = 400
+    max_episodes: int = 400  # experience budget, in full-length episodes of all agent worlds
     max_seconds: float = 60.0  # [s] wall clock
     episode_steps: int = 250  # steps per retraining episode (25 s of robot time)
     noise: float = 0.3  # exploration std in action units
@@ -218,6 +220,9 @@ class Retrainer:
         credit = 0.0
         next_validation = s.validate_every
         step_no = 0
+        # An episode that ends at its first step (the policy drives straight into the floor)
+        # costs little: the budget is experience, max_episodes full-length episodes' worth.
+        experience, budget = 0, s.max_episodes * s.episode_steps
         next_check = self._next_check(0, vsteps)
         per_episode = []
         returns = np.zeros(n)
@@ -261,6 +266,7 @@ class Retrainer:
             if demo.any() and getattr(self.priority, "demo_capacity", 0) > 0:
                 self.priority.add(*(x[demo] for x in tr), is_demo=True)
             credit += s.utd * s.worlds  # the same updates per step as without a human
+            experience += s.worlds
             while credit >= 1.0:
                 batch = self._sample()
                 info = self.agent.update(batch)
@@ -303,11 +309,15 @@ class Retrainer:
                         successes=sum(e["outcome"] == "success" for e in per_episode),
                         seconds=time.perf_counter() - t0,
                         updates=updates,
+                        budget_used=experience / budget if budget else 1.0,
                     )
                     on_status(st)
-            if episodes >= next_validation or check:
-                if episodes >= next_validation:
-                    next_validation += s.validate_every
+            by_episodes = episodes >= next_validation
+            if by_episodes:
+                next_validation = episodes + s.validate_every
+                # ... as often as the rollouts' cost allows, however short the episodes are
+                by_episodes = s.validate_steps <= 0 or step_no >= next_check
+            if by_episodes or check:
                 ok, vsteps = self.validate(source, snap)
                 if ok:
                     reason = "validated"
@@ -317,7 +327,7 @@ class Retrainer:
             if stop:
                 ok, reason = False, f"aborted: {stop}"
                 break
-            if episodes >= s.max_episodes or time.perf_counter() - t0 > s.max_seconds:
+            if experience >= budget or time.perf_counter() - t0 > s.max_seconds:
                 ok, vsteps = self.validate(source, snap)
                 reason = "validated" if ok else "budget exhausted"
                 break

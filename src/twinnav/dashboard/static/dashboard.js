@@ -197,8 +197,9 @@ function onState(s) {
     r.number ? "#" + r.number + " " + (r.success ? "validated" : "failed") : "none yet";
   let frac = 0;
   if (r.active) {
-    frac = Math.max(r.episodes / Math.max(1, r.max_episodes || 1),
-                    (r.seconds || 0) / Math.max(1e-9, r.max_seconds || 1));
+    const used = r.budget_used !== null && r.budget_used !== undefined ? r.budget_used :
+      r.episodes / Math.max(1, r.max_episodes || 1);
+    frac = Math.max(used, (r.seconds || 0) / Math.max(1e-9, r.max_seconds || 1));
   } else if (r.number) frac = 1;
   $("rt-bar").style.width = Math.min(100, 100 * frac).toFixed(1) + "%";
   const rows = r.active ? [
