@@ -14,7 +14,8 @@ from twinnav.human.keys import KEYMAP
 from twinnav.human.planner import clearance_at, path_length, plan_path
 from twinnav.human.scripted import ScriptedOperator
 from twinnav.human.teleop import TeleopState
-from twinnav.sim.scenario import Box, Circle, load_scenario, point_obstacle_distance
+from twinnav.sim.layout import Layout
+from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario, point_obstacle_distance
 
 W, H = 20.0, 15.0  # [m] the paper's arena
 INFLATION = 0.8  # [m] the planner's default
@@ -222,6 +223,51 @@ def test_backs_out_when_an_obstacle_is_close_in_front():
     for k in range(5):
         op.observe(k * 0.1, (2.85, 7.5, 0.0), (17.5, 8.0), obstacles)  # 0.75 m, dead ahead
     assert pad.presses and pad.presses[0][0] in {"b", "d", "z"}
+
+
+# A tight spot recorded from a mission (test-static, seed 1, the twin's mirrored obstacles at its
+# first halt): 0.98 m from the diamond-shaped box between the robot and the goal.
+TIGHT_SPOT = dict(
+    pose=(13.862, 8.802, 0.401),
+    goal=(17.5, 8.0),
+    obstacles=[
+        Circle(10.013, 8.489, 0.487), Circle(13.012, 5.483, 0.704), Circle(9.001, 12.517, 0.396),
+        Box(15.503, 8.506, 0.995, 1.003, -0.769), Box(8.074, 5.253, 0.994, 0.272, -1.173),
+        Box(12.461, 10.995, 2.010, 0.998, -0.298), Box(6.004, 9.637, 0.728, 0.1, -1.373),
+    ],
+)  # fmt: skip
+
+
+def test_in_a_tight_spot_it_plans_on_from_where_it_is_not_back_out_of_the_comfort_band():
+    """Closer than the comfortable 1.0 m plan would keep, far enough for 0.9 m: the 1.0 m plan
+    first climbs out of its inflation -- away from the box, about 2 rad off the heading, which
+    takes all 30 assisted steps to turn to at 0.5 rad/s. The operator plans at 0.9 m there,
+    turns briefly and drives on."""
+    pose, goal, obstacles = TIGHT_SPOT["pose"], TIGHT_SPOT["goal"], TIGHT_SPOT["obstacles"]
+    here = clearance_at(pose[0], pose[1], W, H, obstacles)
+    assert 0.95 < here < 1.0
+    sc = Scenario("tight", W, H, pose, goal)
+    core = NavCore(sc, 1)
+    circles = tuple(o for o in obstacles if isinstance(o, Circle))
+    boxes = tuple(o for o in obstacles if isinstance(o, Box))
+    core.reset(0, Layout(circles, boxes, (), pose, goal))
+    pad = Recorder()
+    op = ScriptedOperator(pad, W, H, assist_steps=30, delay_jitter=0.0)
+    for k in range(40):
+        op.observe(k * 0.1, tuple(core.poses[0]), goal, obstacles)
+        cmd = pad.state.command(k * 0.1)
+        core.step(core.config.twist_to_action(*(cmd or (0.0, 0.0)))[None])
+        assert not core.collided[0]
+    keys = pad.keys()
+    turns = sum(k in "lr" for k in keys)
+    assert turns < 10 and sum(k in "faw" for k in keys) > 15  # mostly driving, not turning
+    assert path_clearance(op.path, obstacles).min() >= 0.9 - LOS_TOL
+    # it got on: nearer the goal than it started
+    assert np.hypot(*(core.poses[0, :2] - goal)) < np.hypot(pose[0] - goal[0], pose[1] - goal[1])
+    # with room, it keeps the comfortable plan
+    op.reset()
+    op.observe(0.0, (2.0, 2.0, 0.0), (6.0, 2.0), obstacles)
+    assert op.path == plan_path(W, H, obstacles, (2.0, 2.0), (6.0, 2.0), 1.0)
 
 
 def test_plans_on_the_mirrored_obstacles_only():

@@ -20,7 +20,9 @@ plays that person, under the same constraints:
 How it drives
 -------------
 It plans a path on the mirrored map with :func:`twinnav.human.planner.plan_path` (first with a
-comfortable 1.0 m inflation, then with the planner's 0.8 m if that finds nothing), and replans
+comfortable 1.0 m inflation where the robot has that room, or 0.9 m in a tighter spot -- a plan
+that first climbs out of the inflation would start with a half turn on the spot -- then with
+the planner's 0.8 m if that finds nothing), and replans
 when the goal or the mirrored obstacles change or when the robot has strayed more than 0.5 m from
 the path. Then a pure-pursuit-like rule picks one key from the heading error ``e`` to the path
 point ``lookahead`` metres ahead:
@@ -55,6 +57,13 @@ from twinnav.human.planner import DEFAULT_INFLATION, clearance_at, plan_path
 
 COLLISION_DISTANCE = 0.7  # [m] the Husky's minimum collision distance (envs.config.NavConfig)
 PLAN_INFLATION = 1.0  # [m] collision distance + 0.3 m: room for the key's coarse steering
+# [m] ... used only where the robot has that room already (its clearance >= PLAN_INFLATION +
+# ROOM_MARGIN); in a tighter spot a plan at 1.0 m would first climb out of the inflation --
+# often straight behind the robot, a half turn on the spot at the keys' 0.5 rad/s, which is most
+# of the assisted steps -- so there it plans at TIGHT_INFLATION: still 5 cm beyond what the
+# operator's own key check keeps (collision distance + SAFETY_MARGIN).
+ROOM_MARGIN = 0.15  # [m] covers the grid's cell diagonal: the robot's cell is then free
+TIGHT_INFLATION = 0.9  # [m]
 REPLAN_DISTANCE = 0.5  # [m] strayed this far from the path -> plan again
 LOOKAHEAD = 0.8  # [m] along the path: the point the operator steers at
 TURN_IN_PLACE = 0.6  # [rad] heading error above which it turns on the spot (l / r)
@@ -298,7 +307,9 @@ class ScriptedOperator:
         self.plans += 1
         self._planned_for = seen
         path = None
-        for inflation in dict.fromkeys((self.inflation, DEFAULT_INFLATION)):
+        roomy = self._clearance(x, y, obstacles) >= self.inflation + ROOM_MARGIN
+        first = self.inflation if roomy else min(self.inflation, TIGHT_INFLATION)
+        for inflation in dict.fromkeys((first, DEFAULT_INFLATION)):
             path = plan_path(self.arena_w, self.arena_h, obstacles, (x, y), goal, inflation)
             if path is not None:
                 break
