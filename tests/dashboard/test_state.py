@@ -60,7 +60,8 @@ def test_state_while_retraining_shows_the_virtual_robot_and_progress(still_runti
     view = {"pose": (3.0, 7.0, 1.0), "episode": 4, "obstacles": circles + boxes + moving,
             "goal": rt.goal, "time": 0.5, "driver": "human"}  # fmt: skip
     rt.retrain_status = {"episodes": 3, "last_return": -12.5, "successes": 1, "updates": 40,
-                         "seconds": 1.5, "last_outcome": "timeout"}  # fmt: skip
+                         "seconds": 1.5, "last_outcome": "timeout",
+                         "budget_used": 0.25}  # fmt: skip
     rt.human.teleop.press("f")
     s = state_from_runtime(rt, history, view)
     json.dumps(s, allow_nan=False)
@@ -70,6 +71,7 @@ def test_state_while_retraining_shows_the_virtual_robot_and_progress(still_runti
     r = s["retrain"]
     assert r["active"] and r["number"] == 1 and r["episodes"] == 3 and r["successes"] == 1
     assert r["last_return"] == -12.5 and r["seconds"] is not None and r["seconds"] >= 0
+    assert r["budget_used"] == 0.25  # the experience budget's share, for the progress bar
     assert s["human"]["web"] and s["human"]["enabled"] and s["human"]["engaged"]
 
 
