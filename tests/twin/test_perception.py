@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from twinnav.robots.base import Odometry, Scan
+from twinnav.twin.freespace import FREE, free_space_probe
 from twinnav.twin.perception import DetectedObstacle, Perception, PerceptionConfig
 
 Box, Circle, make_scan = synth.Box, synth.Circle, synth.make_scan
@@ -423,3 +424,137 @@ def test_random_worlds_never_raise_and_stay_finite(seed, count, dropout, sigma):
     pose = (*rng.uniform(0.2, 9.8, 2), rng.uniform(-4, 4))
     scan, odom = make_scan(pose, circles, boxes, sigma=sigma, dropout=dropout, rng=rng)
     assert_finite(Perception(*ARENA).detect(scan, odom))
+
+
+# ---------------------------------------------------------------------- footprints vs free space
+
+
+def seen_free_inside(det: DetectedObstacle, scan: Scan, odom: Odometry, inset: float = 0.1):
+    """World points on a 5 cm grid inside ``det``'s footprint, ``inset`` [m] in from its outline,
+    that the free-space probe of the scan says were seen free; plus whether the sensor is inside
+    the footprint. The probe is independent of perception: beams that ran on past the point."""
+    probe = free_space_probe(scan, (odom.x, odom.y, odom.yaw))
+    half_l, half_w = 0.5 * det.length - inset, 0.5 * det.width - inset
+    u = np.arange(-half_l, half_l + 1e-9, 0.05) if half_l > 0.0 else np.zeros(0)
+    v = np.arange(-half_w, half_w + 1e-9, 0.05) if half_w > 0.0 else np.zeros(0)
+    uu, vv = (a.ravel() for a in np.meshgrid(u, v))
+    if det.kind == "circle":
+        keep = np.hypot(uu, vv) <= det.radius - inset
+        uu, vv = uu[keep], vv[keep]
+    c, s = math.cos(det.yaw), math.sin(det.yaw)
+    px, py = det.x + c * uu - s * vv, det.y + s * uu + c * vv
+    free = probe.seen(px, py) == FREE
+    ru, rv = odom.x - det.x, odom.y - det.y
+    lu, lv = c * ru + s * rv, -s * ru + c * rv
+    if det.kind == "circle":
+        robot_inside = math.hypot(ru, rv) < det.radius
+    else:
+        robot_inside = abs(lu) < 0.5 * det.length and abs(lv) < 0.5 * det.width
+    return np.column_stack((px[free], py[free])), robot_inside
+
+
+def inside_box(point: tuple[float, ...], b: Box, margin: float = 0.0) -> bool:
+    c, s = math.cos(b.yaw), math.sin(b.yaw)
+    du, dv = point[0] - b.x, point[1] - b.y
+    return (
+        abs(c * du + s * dv) < 0.5 * b.length + margin
+        and abs(-s * du + c * dv) < 0.5 * b.width + margin
+    )
+
+
+SLALOM = (20.0, 15.0)
+SLALOM_STUBS = [Box(6.0, 4.5, 0.4, 9.0, 0.0), Box(10.0, 10.5, 0.4, 9.0, 0.0)]
+
+
+@pytest.mark.parametrize(
+    "pose", [(5.43, 11.65, 0.0), (4.66, 11.58, 0.3), (3.5, 10.7, 0.7), (5.2, 12.5, -0.4)]
+)
+def test_ends_of_obstacles_at_different_depths_are_not_joined(perception, pose):
+    """Past a wall stub's end the next beam hits a farther stub: no beam lies between the two
+    clusters, their bounding circles overlap, and the two faces fit a perpendicular pair. Joined
+    they would be a box over the free corridor between them (the slalom phantom). Every beam
+    into that corridor ran on: each stub stays its own obstacle, none covers free space."""
+    perception = Perception(*SLALOM)
+    scan, odom = make_scan(pose, [], SLALOM_STUBS, arena=SLALOM, sigma=0.01, range_max=12.0)
+    dets = perception.detect(scan, odom)
+    for d in dets:
+        free, robot_inside = seen_free_inside(d, scan, odom)
+        assert not robot_inside, d
+        assert len(free) == 0, (d, free[:5])
+    for d in dets:  # every detection lies on a stub
+        assert any(inside_box((d.x, d.y), b, 0.2) for b in SLALOM_STUBS), d
+    assert any(inside_box((d.x, d.y), SLALOM_STUBS[0], 0.2) for d in dets)
+    face = nearest(dets, 9.8, 10.5)
+    assert inside_box((face.x, face.y), SLALOM_STUBS[1], 0.1)
+    assert face.length > 4.0 and min(face.length, face.width) < 0.5
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.01])
+@pytest.mark.parametrize(
+    "boxes, pose",
+    [
+        # An L of two bars, seen from inside its corner.
+        ([Box(5.0, 7.0, 3.0, 0.3, 0.0), Box(6.35, 5.6, 0.3, 3.1, 0.0)], (5.0, 5.8, 0.3)),
+        # The same turned by 30 deg around the robot.
+        (
+            [Box(4.75, 6.73, 3.0, 0.3, math.radians(30.0)), Box(6.62, 5.25, 0.3, 3.1, 0.52)],
+            (5.0, 5.8, 0.0),
+        ),
+        # A U (three bars), the robot inside.
+        (
+            [
+                Box(5.0, 7.5, 3.0, 0.3, 0.0),
+                Box(3.65, 6.0, 0.3, 3.0, 0.0),
+                Box(6.35, 6.0, 0.3, 3.0, 0.0),
+            ],
+            (5.0, 5.5, 1.0),
+        ),
+    ],
+)
+def test_concave_obstacle_seen_from_inside_does_not_cover_the_robot(boxes, pose, sigma):
+    """A concave corner seen from inside is a range maximum, so segmentation splits it; the
+    merge must not rejoin the faces into one box over the space the robot stands in."""
+    perception = Perception(*ARENA)
+    scan, odom = make_scan(pose, [], boxes, sigma=sigma, rng=np.random.default_rng(4))
+    dets = perception.detect(scan, odom)
+    assert dets
+    for d in dets:
+        free, robot_inside = seen_free_inside(d, scan, odom)
+        assert not robot_inside, d
+        assert len(free) == 0, (d, free[:5])
+    for b in boxes:  # every bar is still reported: near its visible face
+        assert min(math.hypot(d.x - b.x, d.y - b.y) for d in dets) < 0.5 * max(b.length, b.width)
+
+
+def test_random_worlds_detections_do_not_cover_free_space():
+    """Random worlds of bars and poles, noisy: no detected footprint covers the sensor, and
+    (away from its outline, where a beam's spacing and the probe's disc blur the picture)
+    hardly any point in it was seen free. Seen free means every beam at the point ran on."""
+    rng = np.random.default_rng(7)
+    perception = Perception(*ARENA)
+    points = free_points = 0
+    for _ in range(150):
+        n = int(rng.integers(1, 6))
+        circles = [Circle(*rng.uniform(1.0, 9.0, 2), rng.uniform(0.1, 0.6)) for _ in range(n)]
+        boxes = [
+            Box(
+                *rng.uniform(1.0, 9.0, 2),
+                rng.uniform(0.2, 4.0),
+                rng.uniform(0.1, 0.5),
+                rng.uniform(-2, 2),
+            )  # fmt: skip
+            for _ in range(n)
+        ]
+        pose = (*rng.uniform(0.5, 9.5, 2), rng.uniform(-3, 3))
+        if any(math.hypot(pose[0] - c.x, pose[1] - c.y) < c.radius + 0.2 for c in circles) or any(
+            inside_box(pose, b, 0.2) for b in boxes
+        ):
+            continue  # the sensor must stand in free space
+        scan, odom = make_scan(pose, circles, boxes, sigma=0.01, rng=rng)
+        for d in perception.detect(scan, odom):
+            free, robot_inside = seen_free_inside(d, scan, odom, inset=0.2)
+            assert not robot_inside, (pose, d)
+            free_points += len(free)
+        points += 1
+    assert points > 100
+    assert free_points == 0

@@ -265,7 +265,10 @@ class Perception:
         robot = (pose[0], pose[1])
         counts = np.bincount(sweep.lab, minlength=sweep.k)
         fits = self._fit(sweep.x, sweep.y, sweep.lab, sweep.k, counts, robot)
-        fits, circle, first, last = self._merge(fits, sweep, robot)
+        fits, circle, first, last, members = self._merge(fits, sweep, robot)
+        fits, circle, first, last = self._split_crossed(
+            fits, circle, first, last, members, sweep, robot
+        )
         occluded = self._occluded(sweep, first) | self._occluded(sweep, last, step=1)
         return self._obstacles(fits, circle, occluded, robot)
 
@@ -678,7 +681,7 @@ class Perception:
 
     def _merge(
         self, fits: _Fits, sweep: _Sweep, robot: tuple[float, float]
-    ) -> tuple[_Fits, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[_Fits, np.ndarray, np.ndarray, np.ndarray, list[np.ndarray]]:
         """Merge pairs of clusters that are one obstacle cut apart by an occluder or dropouts.
 
         Candidates are pairs whose bounding circles intersect, or whose facing ends are at most
@@ -686,8 +689,11 @@ class Perception:
         (:meth:`_seen_through`) and the union's refit has an RMS residual at most
         ``merge_residual_ratio`` times the worse part's (floored at ``range_sigma``): a split
         obstacle is rejoined, two obstacles that touch or have free space between stay apart.
-        Returns the fits, the per-cluster model choice (circle or box) and the sweep indices of
-        each cluster's first and last return.
+        A union whose footprint the scan saw through (:meth:`_crossed`) is refused too: two
+        obstacle ends at different depths with no beam between them, or the faces of a concave
+        shape seen from inside, fit perpendicular lines well but are not one object.
+        Returns the fits, the per-cluster model choice (circle or box), the sweep indices of
+        each cluster's first and last return, and each cluster's point indices (scan order).
         """
         c = self.config
         circle = fits.choose_circle()
@@ -736,7 +742,7 @@ class Perception:
                 one_circle = one.choose_circle()
                 one_rms = float(one.rms(one_circle)[0])
                 limit = c.merge_residual_ratio * max(float(rms[i]), float(rms[j]), c.range_sigma)
-                if one_rms > limit:
+                if one_rms > limit or self._crossed(one, one_circle, sweep, robot)[0]:
                     rejected.add(key)
                     continue
                 keep = np.array([m for m in range(len(members)) if m not in (i, j)], np.intp)
@@ -749,7 +755,78 @@ class Perception:
                 break
             if not merged:
                 break
-        return fits, circle, first, last
+        if members is None:
+            members = np.split(np.arange(x.size), np.cumsum(fits.counts)[:-1])
+        return fits, circle, first, last, members
+
+    def _split_crossed(
+        self,
+        fits: _Fits,
+        circle: np.ndarray,
+        first: np.ndarray,
+        last: np.ndarray,
+        members: list[np.ndarray],
+        sweep: _Sweep,
+        robot: tuple[float, float],
+    ) -> tuple[_Fits, np.ndarray, np.ndarray, np.ndarray]:
+        """Split clusters whose fitted footprint covers space the scan saw free (step 7b).
+
+        One convex obstacle seen from outside stops every beam at its outline; a footprint that a
+        beam ran through (:meth:`_crossed`) fits a cluster that is not one convex object: a
+        concave shape seen from inside whose seam is shallower than ``split_depth``, returns
+        wrapped around the sensor, pieces at different depths. Such a cluster is cut at its
+        farthest interior return (the concave seam, or the jump to the farther piece), keeping
+        at least ``min_points`` returns on each side, and the parts are refitted, until no
+        footprint is crossed or a part is too small to cut. Nothing is dropped: a real obstacle
+        keeps its returns, only its outline shrinks to the parts that are occupied.
+        """
+        c = self.config
+        crossed = self._crossed(fits, circle, sweep, robot)
+        if not crossed.any():
+            return fits, circle, first, last
+        done = [members[i] for i in np.flatnonzero(~crossed)]
+        keep = np.flatnonzero(~crossed)
+        out_fits, out_circle = _take_fits(fits, keep), circle[keep]
+        todo = [members[i] for i in np.flatnonzero(crossed)]
+        kept: list[np.ndarray] = []
+        while todo:
+            parts = []
+            for pts in todo:
+                if pts.size < 2 * c.min_points:
+                    kept.append(pts)  # too small to cut: keep it as it is
+                    continue
+                inner = pts[c.min_points : pts.size - c.min_points + 1]
+                cut = c.min_points + int(np.argmax(sweep.ranges[sweep.beam[inner]]))
+                parts += [pts[:cut], pts[cut:]]
+            if not parts:
+                break
+            counts = np.array([p.size for p in parts])
+            union = np.concatenate(parts)
+            lab = np.repeat(np.arange(len(parts)), counts)
+            part_fits = self._fit(sweep.x[union], sweep.y[union], lab, len(parts), counts, robot)
+            part_circle = part_fits.choose_circle()
+            bad = self._crossed(part_fits, part_circle, sweep, robot)
+            good = np.flatnonzero(~bad)
+            out_fits = _concat_fits(out_fits, _take_fits(part_fits, good))
+            out_circle = np.concatenate((out_circle, part_circle[good]))
+            done += [parts[i] for i in good]
+            todo = [parts[i] for i in np.flatnonzero(bad)]
+        if kept:
+            counts = np.array([p.size for p in kept])
+            lab = np.repeat(np.arange(len(kept)), counts)
+            union = np.concatenate(kept)
+            kept_fits = self._fit(sweep.x[union], sweep.y[union], lab, len(kept), counts, robot)
+            kept_circle = kept_fits.choose_circle()
+            # A few returns fitted with an oversized circle: the box of the same returns may fit.
+            as_box = kept_circle & ~self._crossed(
+                kept_fits, np.zeros_like(kept_circle), sweep, robot
+            )
+            out_fits = _concat_fits(out_fits, kept_fits)
+            out_circle = np.concatenate((out_circle, kept_circle & ~as_box))
+            done += kept
+        first = np.array([sweep.beam[p[0]] for p in done], dtype=np.intp)
+        last = np.array([sweep.beam[p[-1]] for p in done], dtype=np.intp)
+        return out_fits, out_circle, first, last
 
     def _occluded(self, sweep: _Sweep, end: np.ndarray, step: int = -1) -> np.ndarray:
         """Per cluster, whether the sweep neighbour beyond its ``end`` return (``step`` = -1: the
@@ -806,6 +883,63 @@ class Perception:
         expected = np.where(np.isfinite(along) & (along > 0.0), along, np.inf)
         margin = 3.0 * self.config.range_sigma + self.config.breakpoint_min
         return bool(np.any(sweep.ranges[idx] > expected + margin))
+
+    def _crossed(
+        self, fits: _Fits, circle: np.ndarray, sweep: _Sweep, robot: tuple[float, float]
+    ) -> np.ndarray:
+        """Per cluster, whether the chosen model's footprint covers space the scan saw free.
+
+        A solid obstacle stops every beam at its outline, so the free part of a beam (from the
+        sensor to 3 range sigma plus ``breakpoint_min`` short of its return; wall returns
+        included) may not reach deeper than that same margin inside the footprint; nor may the
+        sensor lie inside it. Depth, not length along the beam: a beam passing just beside an
+        object cuts a long chord through the rim of a slightly oversized fit but stays near its
+        outline. A crossed footprint joins pieces that are not one object (the ends of two
+        obstacles at different depths that no beam between them separates) or closes a concave
+        shape seen from inside. Beams without a return (dropouts, nothing in range) are no
+        evidence either way.
+        """
+        c = self.config
+        k = circle.size
+        if k == 0:
+            return np.zeros(0, dtype=bool)
+        margin = 3.0 * c.range_sigma + c.breakpoint_min
+        x0, y0 = robot
+        cx = np.where(circle, fits.cx, fits.bx) - x0  # (K,) centre from the sensor
+        cy = np.where(circle, fits.cy, fits.by) - y0
+        reach = np.where(circle, fits.radius, 0.5 * np.hypot(fits.length, fits.width))
+        # Only beams whose free part reaches the bounding circle deeper than the margin matter.
+        dx, dy = np.cos(sweep.heading), np.sin(sweep.heading)  # (M,)
+        along = cx[:, None] * dx + cy[:, None] * dy  # (K, M) closest approach along each beam
+        free_end = sweep.ranges - margin
+        t_close = np.clip(along, 0.0, np.maximum(free_end, 0.0))
+        gap = np.hypot(t_close * dx - cx[:, None], t_close * dy - cy[:, None])
+        ki, mi = np.nonzero((gap < (reach - margin)[:, None]) & (free_end > 0.0))
+        contains = np.zeros(k, dtype=bool)
+        ct, st = np.cos(fits.yaw), np.sin(fits.yaw)
+        half_l, half_w = 0.5 * fits.length, 0.5 * fits.width
+
+        def depth(px: np.ndarray, py: np.ndarray, kk: np.ndarray) -> np.ndarray:
+            """[m] How far points (from the sensor) lie inside cluster ``kk``'s footprint."""
+            ux, uy = px - cx[kk], py - cy[kk]
+            in_circle = fits.radius[kk] - np.hypot(ux, uy)
+            lu = np.abs(ct[kk] * ux + st[kk] * uy)
+            lv = np.abs(ct[kk] * uy - st[kk] * ux)
+            in_box = np.minimum(half_l[kk] - lu, half_w[kk] - lv)
+            return np.where(circle[kk], in_circle, in_box)
+
+        contains = depth(np.zeros(k), np.zeros(k), np.arange(k)) > 0.0
+        if ki.size == 0:
+            return contains
+        # Depth along the free part, sampled: it is concave along a line (convex footprints), so
+        # the samples miss its maximum by at most 1/16 of the free part's length through it.
+        lo = np.maximum(along[ki, mi] - reach[ki], 0.0)
+        hi = np.minimum(along[ki, mi] + reach[ki], free_end[mi])
+        t = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, 9)
+        deep = depth(t * dx[mi, None], t * dy[mi, None], ki[:, None]).max(axis=1) > margin
+        crossed = np.zeros(k, dtype=bool)
+        crossed[ki[deep]] = True
+        return crossed | contains
 
     # ------------------------------------------------------------------ output
 
