@@ -19,8 +19,12 @@ Pipeline of :meth:`Perception.detect`, one numpy pass per step over all beams or
    extended away from the robot), and keep the model with the lower residual per degree of
    freedom;
 7. merge clusters whose footprints overlap or whose facing ends are close, when no beam saw free
-   space between them and the union fits one model about as well (an obstacle cut by dropouts
-   or by a thinner obstacle in front of it comes out as one);
+   space between them, the union fits one model about as well (an obstacle cut by dropouts
+   or by a thinner obstacle in front of it comes out as one) and its footprint covers no space
+   the scan saw free;
+7b. cut a cluster whose fitted footprint covers space the scan saw free (a beam ran on deep
+   inside it, or the sensor is inside it: a concave shape seen from inside, ends of obstacles at
+   different depths) at its farthest inner return, and refit the parts; nothing is dropped;
 8. flag obstacles whose visible part ends next to a nearer return (``occluded``): their centre
    is biased, which the tracker takes into account.
 
@@ -915,7 +919,6 @@ class Perception:
         t_close = np.clip(along, 0.0, np.maximum(free_end, 0.0))
         gap = np.hypot(t_close * dx - cx[:, None], t_close * dy - cy[:, None])
         ki, mi = np.nonzero((gap < (reach - margin)[:, None]) & (free_end > 0.0))
-        contains = np.zeros(k, dtype=bool)
         ct, st = np.cos(fits.yaw), np.sin(fits.yaw)
         half_l, half_w = 0.5 * fits.length, 0.5 * fits.width
 
