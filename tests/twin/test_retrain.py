@@ -31,6 +31,14 @@ def _wall_ahead(n: int):
     return core
 
 
+def _test_close():
+    """The ``test-close`` scenario and one world of it at its start."""
+    sc = load_scenario("test-close")
+    core = NavCore(sc, 1)
+    core.reset(0)
+    return sc, core
+
+
 def _record_steps_and_validations(r):
     """Wrap ``r``'s replay buffer and validation: per step the rows stored (count, demo
     rows), and per validation how many steps had been stored by then."""
@@ -93,9 +101,7 @@ def test_without_a_margin_the_kernel_alone_decides():
 
 def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_validated():
     agent = _small_agent()
-    sc = load_scenario("test-close")
-    core = NavCore(sc, 1)
-    core.reset(0)
+    sc, core = _test_close()
     # 60 agent episodes of at most 20 steps in 2 worlds take >= 30 steps: the human's one
     # episode (<= 20 steps) ends before; the wall-clock budget is out of the way
     settings = RetrainSettings(max_episodes=60, max_seconds=600, worlds=2, episode_steps=20,
@@ -179,9 +185,7 @@ def test_episodes_that_end_at_once_do_not_use_up_the_budget():
 
 def test_the_operator_is_told_the_mode_and_the_pose_of_the_world_they_drive():
     agent = _small_agent()
-    sc = load_scenario("test-close")
-    core = NavCore(sc, 1)
-    core.reset(0)
+    sc, core = _test_close()
     settings = RetrainSettings(max_episodes=4, max_seconds=600, worlds=2, episode_steps=20,
                                human_episodes=1)  # fmt: skip
     r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings)

@@ -427,15 +427,14 @@ class _State:
         """The public view at ``now`` [s]; ``probed``: the tracker has had free-space probes,
         so motion must also be verified."""
         kind = self.kind
+        radius = self._radius()
         if kind == "circle":
-            radius = self.radius if self.radius is not None else 0.5 * max(self.length or 0.0, 0.0)
             length = width = 2.0 * radius
             yaw = 0.0
         else:
             length = self.length if self.length is not None else 2.0 * (self.radius or 0.0)
             width = self.width if self.length is not None else length
             yaw = self.yaw
-            radius = 0.5 * math.hypot(length, width)
         confirmed = self.hits >= cfg.confirm_hits
         verified = probed and now - self.verified_at <= cfg.verify_time
         return Track(
