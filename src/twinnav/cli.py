@@ -10,11 +10,9 @@ import argparse
 import sys
 from collections.abc import Callable
 
-EXIT_USER_ERROR = 2
+from twinnav.errors import EXIT_USER_ERROR, TwinnavError, UserError
 
-
-class UserError(Exception):
-    """A problem with what the user handed us; printed as one line, exit code 2."""
+__all__ = ["EXIT_USER_ERROR", "UserError", "main", "run_guarded"]
 
 
 def _scenario_help() -> str:
@@ -310,24 +308,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def run_guarded(func: Callable, args) -> int:
     """Run a command; user errors become one line on stderr and exit code 2."""
-    from twinnav.sim.scenario import ScenarioError
-
-    known: tuple[type[BaseException], ...] = (UserError, ScenarioError)
-    try:
-        from twinnav.agent.checkpoint import CheckpointError
-
-        known += (CheckpointError,)
-    except ImportError:
-        pass
-    try:
-        from twinnav.agent.config import ConfigError
-
-        known += (ConfigError,)
-    except ImportError:
-        pass
     try:
         return int(func(args) or 0)
-    except known as e:
+    except TwinnavError as e:
         print(f"twinnav: error: {e}", file=sys.stderr)
         return EXIT_USER_ERROR
     except KeyboardInterrupt:

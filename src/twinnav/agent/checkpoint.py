@@ -50,6 +50,7 @@ import twinnav
 from twinnav.agent.config import ConfigError, TD3Config
 from twinnav.agent.networks import Actor
 from twinnav.agent.td3 import TD3, actor_act
+from twinnav.errors import CheckpointError
 
 __all__ = [
     "Checkpoint",
@@ -79,14 +80,6 @@ _CKPT_NAME = re.compile(r"ckpt-(\d{6,})")
 _ARRAY_NAME = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*(/[A-Za-z0-9_\-][A-Za-z0-9_.\-]*)*")
 _MODULES = ("actor", "critic", "actor_target", "critic_target")
 
-
-class CheckpointError(Exception):
-    """A checkpoint or policy file could not be written or read. ``str()`` is one line."""
-
-    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
-        self.path = str(path)
-        self.reason = " ".join(str(reason).split())
-        super().__init__(f"checkpoint {self.path}: {self.reason}")
 
 
 @dataclass

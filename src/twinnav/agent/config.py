@@ -16,11 +16,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from twinnav.errors import ConfigError
+
 __all__ = ["ConfigError", "TD3Config"]
-
-
-class ConfigError(ValueError):
-    """An invalid configuration value; the message names the key and the problem."""
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,7 +12,7 @@ def main(args) -> int:
     import importlib.util
 
     if importlib.util.find_spec("cyclonedds") is None:
-        from twinnav.cli import UserError
+        from twinnav.errors import UserError
 
         raise UserError("bench ros2 needs Cyclone DDS: pip install 'twinnav[ros2]'")
     from twinnav.robots.ros2.bench import bench_latency

@@ -159,7 +159,7 @@ def main(args) -> int:
     import importlib.util
 
     if importlib.util.find_spec("irsim") is None:  # importing it would print backend noise
-        from twinnav.cli import UserError
+        from twinnav.errors import UserError
 
         raise UserError(
             "the simulator benchmark needs IR-SIM: pip install 'twinnav[bench]'"

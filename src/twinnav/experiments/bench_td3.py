@@ -93,7 +93,7 @@ def run(steps: int = 300, threads: int = 1, log=print) -> dict:
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
-        from twinnav.cli import UserError
+        from twinnav.errors import UserError
 
         raise UserError("bench td3 needs stable-baselines3: pip install 'twinnav[bench]'") from None
     sb3 = _sb3(steps, threads)

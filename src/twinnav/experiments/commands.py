@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from twinnav.cli import UserError
+from twinnav.errors import UserError
 
 
 def _td3_config(args, base=None):

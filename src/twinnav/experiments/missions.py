@@ -79,7 +79,7 @@ class _ActorOnly:
         return out
 
     def update(self, batch):
-        from twinnav.cli import UserError
+        from twinnav.errors import UserError
 
         raise UserError(
             f"{self.policy.path}: a policy file has no critics and cannot retrain; "
@@ -224,7 +224,7 @@ def run_mission(
         link = Ros2Robot(ros2_config)
         if not link.wait_connected(10.0):
             link.close()
-            from twinnav.cli import UserError
+            from twinnav.errors import UserError
 
             raise UserError(
                 f"no robot on ROS 2 (namespace {ros2_config.namespace}, domain "

@@ -23,16 +23,9 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from twinnav.errors import RealityError
 from twinnav.yamlfiles import parse_yaml, read_named_yaml
 
-
-class RealityError(ValueError):
-    """A profile that cannot be used: names the file, the key and the problem."""
-
-    def __init__(self, source: str, key: str, problem: str):
-        self.source, self.key, self.problem = source, key, problem
-        where = f"{source}: {key}" if key else source
-        super().__init__(f"{where}: {problem}")
 
 
 @dataclass(frozen=True)

@@ -35,19 +35,12 @@ from typing import Any
 
 import numpy as np
 
+from twinnav.errors import ScenarioError
 from twinnav.yamlfiles import parse_yaml, read_named_yaml
 
 DEFAULT_COLLISION_DISTANCE = 0.7  # [m] the paper's Husky minimum collision distance
 DEFAULT_GOAL_CLEARANCE = 1.5  # [m] goal radius 0.5 + collision distance 0.7 + 0.3 margin
 
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be used: names the file, the key path and the problem."""
-
-    def __init__(self, source: str, key: str, problem: str):
-        self.source, self.key, self.problem = source, key, problem
-        where = f"{source}: {key}" if key else source
-        super().__init__(f"{where}: {problem}")
 
 
 @dataclass(frozen=True, slots=True)
