@@ -11,11 +11,12 @@ import pytest
 
 from twinnav.envs.core import NavCore
 from twinnav.human.keys import KEYMAP
-from twinnav.human.planner import clearance_at, path_length, plan_path
+from twinnav.human.planner import path_length, plan_path
 from twinnav.human.scripted import ScriptedOperator
 from twinnav.human.teleop import TeleopState
+from twinnav.sim.geometry import clearance, surface_distance
 from twinnav.sim.layout import Layout
-from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario, point_obstacle_distance
+from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario
 
 W, H = 20.0, 15.0  # [m] the paper's arena
 INFLATION = 0.8  # [m] the planner's default
@@ -36,7 +37,7 @@ def samples(path, step=0.01):
 
 def path_clearance(path, obstacles):
     p = samples(path)
-    return clearance_at(p[:, 0], p[:, 1], W, H, obstacles)
+    return clearance(p[:, 0], p[:, 1], W, H, obstacles)
 
 
 def wall_x(x, gaps, thickness=0.4):
@@ -55,9 +56,9 @@ def test_clearance_matches_the_scalar_geometry():
     obstacles = [Circle(4.0, 5.0, 0.7), Box(12.0, 9.0, 3.0, 1.0, 0.7), Box(8.0, 3.0, 1.0, 2.0)]
     rng = np.random.default_rng(1)
     pts = rng.uniform((0.0, 0.0), (W, H), size=(500, 2))
-    got = clearance_at(pts[:, 0], pts[:, 1], W, H, obstacles)
+    got = clearance(pts[:, 0], pts[:, 1], W, H, obstacles)
     want = [
-        min(x, W - x, y, H - y, *(point_obstacle_distance(x, y, o) for o in obstacles))
+        min(x, W - x, y, H - y, *(surface_distance(o, x, y) for o in obstacles))
         for x, y in pts
     ]
     np.testing.assert_allclose(got, want, atol=1e-12)
@@ -244,7 +245,7 @@ def test_in_a_tight_spot_it_plans_on_from_where_it_is_not_back_out_of_the_comfor
     takes all 30 assisted steps to turn to at 0.5 rad/s. The operator plans at 0.9 m there,
     turns briefly and drives on."""
     pose, goal, obstacles = TIGHT_SPOT["pose"], TIGHT_SPOT["goal"], TIGHT_SPOT["obstacles"]
-    here = clearance_at(pose[0], pose[1], W, H, obstacles)
+    here = clearance(pose[0], pose[1], W, H, obstacles)
     assert 0.95 < here < 1.0
     sc = Scenario("tight", W, H, pose, goal)
     core = NavCore(sc, 1)
@@ -344,8 +345,8 @@ def test_operator_turns_the_robot_clear_of_a_close_obstacle_in_40_steps():
     x, y, yaw = poses[-1]
     bearing = math.atan2(circle.y - y, circle.x - x) - yaw
     assert abs((bearing + math.pi) % (2 * math.pi) - math.pi) > math.radians(90.0)
-    assert point_obstacle_distance(x, y, circle) > 1.0
-    c = clearance_at(poses[:, 0], poses[:, 1], sc.width, sc.height, sc.obstacles)
+    assert surface_distance(circle, x, y) > 1.0
+    c = clearance(poses[:, 0], poses[:, 1], sc.width, sc.height, sc.obstacles)
     assert c.min() >= 0.7 + 0.04  # it never got close to a collision either
 
 

@@ -367,20 +367,6 @@ def test_obstacle_colours_follow_the_robot(tmp_path):
     assert colours(arrays[2]) == [rgb(far), rgb(far), rgb(far), rgb(ml.NEAR_COLOR)]
 
 
-def test_clearance_of_circles_and_turned_boxes():
-    assert ml.clearance(Circle(3.0, 4.0, 1.0), 0.0, 0.0) == pytest.approx(4.0)
-    assert ml.clearance(Circle(0.0, 0.0, 1.0), 0.5, 0.0) == 0.0  # inside
-    box = Box(0.0, 0.0, 4.0, 2.0, math.pi / 2)  # turned: 2 m along world x, 4 m along world y
-    assert ml.clearance(box, 3.0, 0.0) == pytest.approx(2.0)
-    assert ml.clearance(box, 0.0, 3.0) == pytest.approx(1.0)
-    assert ml.clearance(box, 4.0, 5.0) == pytest.approx(math.hypot(3.0, 3.0))
-    with pytest.raises(TypeError):
-        ml.clearance(object(), 0.0, 0.0)
-
-
-# -- truncated files ----------------------------------------------------------------------------
-
-
 def message_ends(data: bytes, messages) -> list[int]:
     """Offset just past each message's payload in an uncompressed file (its record's end)."""
     ends, start = [], 0

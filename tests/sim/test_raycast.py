@@ -6,7 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twinnav.sim.scenario import Box, Circle, point_obstacle_distance
+from twinnav.sim.geometry import surface_distance
+from twinnav.sim.scenario import Box, Circle
 
 from .helpers import cast, world
 
@@ -100,7 +101,7 @@ def random_world(draw):
 def _true_clearance(x, y, circles, boxes):
     d = min(x, 20.0 - x, y, 15.0 - y)
     for ob in list(circles) + list(boxes):
-        d = min(d, point_obstacle_distance(x, y, ob))
+        d = min(d, surface_distance(ob, x, y))
     return d
 
 

@@ -43,8 +43,9 @@ from collections import deque
 import numpy as np
 
 from twinnav.dashboard.web_human import WebHuman
+from twinnav.sim.geometry import surface_distance
 from twinnav.sim.render import NEAR_DISTANCE
-from twinnav.sim.scenario import Box, point_obstacle_distance
+from twinnav.sim.scenario import Box
 from twinnav.twin.modes import Mode, Transition
 
 TRAIL_POINTS = 2000  # odometry points kept for the trail; older ones fall off (no growth)
@@ -221,7 +222,7 @@ def _scan_points(scan, odom) -> list[list[float]]:
 
 
 def _obstacle(ob, rx: float, ry: float, moving: bool) -> dict:
-    near = math.isfinite(rx) and point_obstacle_distance(rx, ry, ob) <= NEAR_DISTANCE
+    near = math.isfinite(rx) and surface_distance(ob, rx, ry) <= NEAR_DISTANCE
     if isinstance(ob, Box):
         pts = np.round(ob.corners(), ROUND).tolist()
         return {"kind": "box", "points": pts, "near": bool(near)}

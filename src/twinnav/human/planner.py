@@ -49,6 +49,7 @@ from collections.abc import Sequence
 import numba as nb
 import numpy as np
 
+from twinnav.sim.geometry import clearance
 from twinnav.sim.scenario import Box, Circle
 
 DEFAULT_INFLATION = 0.8  # [m] the Husky's collision distance 0.7 m + 0.1 m margin
@@ -68,32 +69,6 @@ _LOS_STEP = 0.25  # [cells] sampling step of a line-of-sight check
 Point = tuple[float, float]
 
 
-def clearance_at(
-    x: np.ndarray, y: np.ndarray, arena_w: float, arena_h: float, obstacles: Sequence
-) -> np.ndarray:
-    """Clearance [m] of points to the arena walls and to ``obstacles`` (negative inside one).
-
-    ``x``, ``y``: arrays of any (matching) shape [m]. ``obstacles``: :class:`Box` es, and
-    anything else with ``x``, ``y``, ``radius`` (a :class:`Circle`, a moving circle's current
-    place). The same surface distance as ``twinnav.sim.scenario.point_obstacle_distance``.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    d = np.minimum(np.minimum(x, arena_w - x), np.minimum(y, arena_h - y))
-    for ob in obstacles:
-        if isinstance(ob, Box):
-            c, s = math.cos(ob.yaw), math.sin(ob.yaw)
-            rx, ry = x - ob.x, y - ob.y
-            qx = np.abs(rx * c + ry * s) - 0.5 * ob.length  # in the box's own frame
-            qy = np.abs(ry * c - rx * s) - 0.5 * ob.width
-            outside = np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0))
-            di = outside + np.minimum(np.maximum(qx, qy), 0.0)
-        else:
-            di = np.hypot(x - ob.x, y - ob.y) - ob.radius
-        d = np.minimum(d, di)
-    return d
-
-
 def clearance_grid(
     arena_w: float, arena_h: float, obstacles: Sequence, resolution: float = DEFAULT_RESOLUTION
 ) -> np.ndarray:
@@ -103,7 +78,7 @@ def clearance_grid(
     ny = max(1, math.ceil(arena_h / resolution - 1e-9))
     xs = (np.arange(nx) + 0.5) * resolution
     ys = (np.arange(ny) + 0.5) * resolution
-    return clearance_at(xs[None, :], ys[:, None], arena_w, arena_h, obstacles)
+    return clearance(xs[None, :], ys[:, None], arena_w, arena_h, obstacles)
 
 
 def plan_path(
@@ -137,7 +112,7 @@ def plan_path(
     label = np.where(free, FREE, 0).astype(np.uint8)
     for point, rc, flag in ((start, s_rc, START_BAND), (goal, g_rc, GOAL_BAND)):
         if not free[rc]:
-            exact = float(clearance_at(point[0], point[1], arena_w, arena_h, obstacles))
+            exact = float(clearance(point[0], point[1], arena_w, arena_h, obstacles))
             floor = min(exact, float(clear[rc])) - 1e-9
             label[(~free) & (clear >= floor)] |= flag
 

@@ -53,7 +53,8 @@ from typing import Protocol
 import numpy as np
 
 from twinnav.human.keys import HAND_BACK_KEY, PAPER_ANGULAR, PAPER_LINEAR, key_table
-from twinnav.human.planner import DEFAULT_INFLATION, clearance_at, plan_path
+from twinnav.human.planner import DEFAULT_INFLATION, plan_path
+from twinnav.sim.geometry import clearance
 
 COLLISION_DISTANCE = 0.7  # [m] the Husky's minimum collision distance (envs.config.NavConfig)
 PLAN_INFLATION = 1.0  # [m] collision distance + 0.3 m: room for the key's coarse steering
@@ -289,10 +290,10 @@ class ScriptedOperator:
         else:
             px = x + cmd.v * t * math.cos(th)
             py = y + cmd.v * t * math.sin(th)
-        return float(clearance_at(px, py, self.arena_w, self.arena_h, obstacles).min())
+        return float(clearance(px, py, self.arena_w, self.arena_h, obstacles).min())
 
     def _clearance(self, x: float, y: float, obstacles) -> float:
-        return float(clearance_at(x, y, self.arena_w, self.arena_h, obstacles))
+        return float(clearance(x, y, self.arena_w, self.arena_h, obstacles))
 
     # -- the path ----------------------------------------------------------------------------------
 

@@ -28,7 +28,7 @@ comparable; IR-SIM's flag is the backstop for a ``collision_distance`` under the
 ignores commands (as ``SimulatedRobot``; IR-SIM itself freezes a robot only while it touches).
 
 The clearance is computed from the episode's geometry (walls, static circles and boxes via
-:func:`~twinnav.sim.scenario.point_obstacle_distance`) and the moving circles at IR-SIM's current
+:func:`~twinnav.sim.geometry.surface_distance`) and the moving circles at IR-SIM's current
 positions; IR-SIM draws circles as inscribed 64-gons, so its surfaces lie up to 0.12 % of a radius
 inside twinnav's. ``reached_goal`` (sticky) is twinnav's: the true position within
 ``config.goal_radius`` of the goal and no collision in that step.
@@ -54,9 +54,9 @@ from twinnav.envs.config import NavConfig
 from twinnav.robots.gap import CMD_TIMEOUT, GapRobot, Pose
 from twinnav.robots.irsim_world import IrsimWorld
 from twinnav.robots.reality import RealityProfile
+from twinnav.sim.geometry import surface_distance
 from twinnav.sim.layout import Layout
 from twinnav.sim.scenario import Circle, MovingCircle, Scenario
-from twinnav.sim.scenario import point_obstacle_distance as _surface_distance
 
 IRSIM_ROBOT_RADIUS = 0.35  # [m] IR-SIM's collision circle: about half a Husky's 0.67 m width
 
@@ -155,11 +155,11 @@ class IrsimRobot(GapRobot):
         sc = self.scenario
         d = min(x, sc.width - x, y, sc.height - y)
         for ob in self._statics:
-            d = min(d, _surface_distance(x, y, ob))
+            d = min(d, surface_distance(ob, x, y))
         moving = iter(self.world.moving_positions())
         for m, moves in zip(self._dynamic, self._moves, strict=True):
             cx, cy = next(moving) if moves else (m.x, m.y)
-            d = min(d, _surface_distance(x, y, Circle(float(cx), float(cy), m.radius)))
+            d = min(d, surface_distance(Circle(float(cx), float(cy), m.radius), x, y))
         return float(d)
 
     def truth(self) -> dict:

@@ -27,7 +27,6 @@ from twinnav.errors import RealityError
 from twinnav.yamlfiles import parse_yaml, read_named_yaml
 
 
-
 @dataclass(frozen=True)
 class RealityProfile:
     """The physical robot's departures from the simulator (SI units; 0 turns an effect off).

@@ -94,6 +94,7 @@ from twinnav.runlog.schemas import (
     Transform,
     TransformStamped,
 )
+from twinnav.sim.geometry import surface_distance
 
 logger = logging.getLogger(__name__)
 
@@ -155,24 +156,6 @@ def _header(stamp: float, frame_id: str) -> Header:
     return Header(stamp=ros.stamp_to_time(stamp), frame_id=frame_id)
 
 
-def clearance(obstacle: Any, x: float, y: float) -> float:
-    """Distance [m] from the point (x, y) [m] to an obstacle's surface; 0 inside it.
-
-    A circle is anything with ``x, y, radius``; a box anything with ``x, y, length, width, yaw``
-    (``twinnav.sim.scenario.Circle`` / ``Box``). ``TypeError`` for anything else.
-    """
-    if hasattr(obstacle, "radius"):
-        return max(0.0, math.hypot(x - obstacle.x, y - obstacle.y) - obstacle.radius)
-    if hasattr(obstacle, "length") and hasattr(obstacle, "width"):
-        c, s = math.cos(obstacle.yaw), math.sin(obstacle.yaw)
-        dx, dy = x - obstacle.x, y - obstacle.y
-        along, across = c * dx + s * dy, -s * dx + c * dy  # the point in the box's frame
-        out_x = max(abs(along) - obstacle.length / 2, 0.0)
-        out_y = max(abs(across) - obstacle.width / 2, 0.0)
-        return math.hypot(out_x, out_y)
-    raise TypeError(f"not a circle or a box: {obstacle!r}")
-
-
 def obstacle_markers(
     obstacles: Sequence[Any], stamp: float, robot_xy: tuple[float, float] | None
 ) -> MarkerArray:
@@ -198,7 +181,7 @@ def obstacle_markers(
         if robot_xy is None:
             color = UNKNOWN_COLOR
         else:
-            near = clearance(obstacle, *robot_xy) <= NEAR_DISTANCE
+            near = surface_distance(obstacle, *robot_xy) <= NEAR_DISTANCE
             color = NEAR_COLOR if near else FAR_COLOR
         position = Point(x=float(obstacle.x), y=float(obstacle.y), z=OBSTACLE_HEIGHT / 2)
         markers.append(

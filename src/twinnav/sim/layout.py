@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twinnav.sim.scenario import Box, Circle, MovingCircle, Scenario, point_obstacle_distance
+from twinnav.sim.geometry import clearance
+from twinnav.sim.scenario import Box, Circle, MovingCircle, Scenario
 
 RANDOM_CIRCLE_RADIUS = (0.2, 0.6)  # [m] cylinders and spheres of a lab's size
 RANDOM_BOX_SIDE = (0.4, 2.0)  # [m] crates to pallets
@@ -53,10 +54,7 @@ def random_obstacles(sc: Scenario, count: int, rng: np.random.Generator) -> list
 
 
 def _clearance(px, py, sc: Scenario, obstacles) -> float:
-    d = min(px, sc.width - px, py, sc.height - py)
-    for ob in obstacles:
-        d = min(d, point_obstacle_distance(px, py, ob))
-    return d
+    return float(clearance(px, py, sc.width, sc.height, obstacles))
 
 
 def find_spawn(sc: Scenario, obstacles, rng: np.random.Generator, tries: int = SPAWN_TRIES):

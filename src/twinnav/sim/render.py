@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from twinnav.sim.scenario import Box, Circle, point_obstacle_distance
+from twinnav.sim.geometry import surface_distance
+from twinnav.sim.scenario import Box, Circle
 
 NEAR_DISTANCE = 1.5  # [m] the paper's red/green threshold
 GREEN, RED = (60, 170, 75), (215, 50, 45)
@@ -64,13 +65,13 @@ def draw(frame: Frame, scale: float = 30.0, margin: int = 10) -> np.ndarray:
                 continue
             d.line([px(x, y), px(x + r * math.cos(yaw + a), y + r * math.sin(yaw + a))], fill=RAY)
     for c in list(frame.circles) + list(frame.moving):
-        near = point_obstacle_distance(x, y, c) <= NEAR_DISTANCE
+        near = surface_distance(c, x, y) <= NEAR_DISTANCE
         col = RED if near else GREEN
         x0, y0 = px(c.x - c.radius, c.y + c.radius)
         x1, y1 = px(c.x + c.radius, c.y - c.radius)
         d.ellipse([x0, y0, x1, y1], fill=col, outline=(0, 0, 0) if c in frame.moving else None)
     for b in frame.boxes:
-        near = point_obstacle_distance(x, y, b) <= NEAR_DISTANCE
+        near = surface_distance(b, x, y) <= NEAR_DISTANCE
         d.polygon([px(*p) for p in b.corners()], fill=RED if near else GREEN)
     for path, col in frame.extra_paths:
         if len(path) > 1:

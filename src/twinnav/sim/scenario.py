@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from twinnav.errors import ScenarioError
+from twinnav.sim.geometry import surface_distance
 from twinnav.yamlfiles import parse_yaml, read_named_yaml
 
 DEFAULT_COLLISION_DISTANCE = 0.7  # [m] the paper's Husky minimum collision distance
@@ -326,23 +327,10 @@ def clearance(px: float, py: float, sc: Scenario, obstacles=None) -> tuple[float
     """Clearance [m] of a point to the walls and static obstacles, and what is nearest."""
     best, what = min(px, sc.width - px, py, sc.height - py), "the arena wall"
     for i, ob in enumerate(sc.obstacles if obstacles is None else obstacles):
-        d = point_obstacle_distance(px, py, ob)
+        d = surface_distance(ob, px, py)
         if d < best:
             best, what = d, f"obstacles[{i}]"
     return best, what
-
-
-def point_obstacle_distance(px: float, py: float, ob: Circle | Box | MovingCircle) -> float:
-    """Distance [m] from a point to an obstacle's surface (negative inside)."""
-    if isinstance(ob, Box):
-        c, s = math.cos(ob.yaw), math.sin(ob.yaw)
-        rx, ry = px - ob.x, py - ob.y
-        qx = abs(rx * c + ry * s) - ob.length / 2
-        qy = abs(-rx * s + ry * c) - ob.width / 2
-        if qx > 0 or qy > 0:
-            return math.hypot(max(qx, 0.0), max(qy, 0.0))
-        return max(qx, qy)
-    return math.hypot(px - ob.x, py - ob.y) - ob.radius
 
 
 def _check_placement(r: _Reader, sc: Scenario) -> None:
