@@ -8,6 +8,7 @@
 - ``messages``: the ROS 2 message structs and their conversions; ``bench``: a latency benchmark.
 """
 
+from twinnav.robots.ros2.client import Ros2Robot
 from twinnav.robots.ros2.config import (
     Ros2Config,
     dds_config_xml,
@@ -15,7 +16,7 @@ from twinnav.robots.ros2.config import (
     use_dds_config,
     write_dds_config,
 )
-from twinnav.robots.ros2.link import RobotBody, RobotServer, Ros2Robot
+from twinnav.robots.ros2.server import RobotBody, RobotServer
 
 __all__ = [
     "RobotBody",
