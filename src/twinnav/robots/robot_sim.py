@@ -27,28 +27,28 @@ out at 10 Hz.
 
 :func:`run_robot_sim` is the library entry point; :func:`main` the command line (``argparse``
 inside); :func:`add_arguments` + :func:`run_from_args` embed it as a sub-command of another parser.
-:func:`add_ros2_arguments` + :func:`ros2_setup` are the DDS options (domain, namespace, network
-interface) on their own, for a twin command that talks to the same robot.
+:func:`add_ros2_arguments` + :func:`ros2_setup` (from ``twinnav.robots.ros2.setup``) are the DDS
+options (domain, namespace, network interface) on their own, for a twin command that talks to the
+same robot.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
 import math
 import os
 import signal
 import sys
-import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
-from pathlib import Path
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, TextIO
 
+from twinnav.errors import TwinnavError
 from twinnav.robots.frames import relative
+from twinnav.robots.ros2.setup import add_ros2_arguments, ros2_setup
 
 if TYPE_CHECKING:  # cyclonedds is an optional extra: imported only where it is used
     from twinnav.envs.config import NavConfig
@@ -374,89 +374,7 @@ def format_event(record: dict) -> str:
 
 
 # --------------------------------------------------------------------------------------------
-# DDS options, shared with any command that talks to the same robot
-
-
-def add_ros2_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--domain-id``, ``--namespace``, ``--twist-stamped``, ``--loopback``/``--interface``,
-    ``--peer``: where the robot is on ROS 2."""
-    g = parser.add_argument_group("ROS 2 / DDS")
-    g.add_argument(
-        "--domain-id", type=int, default=None,
-        help="ROS_DOMAIN_ID of the robot (default: $ROS_DOMAIN_ID, else 0)",
-    )  # fmt: skip
-    g.add_argument(
-        "--namespace", default=None,
-        help="the robot's ROS namespace, Clearpath's /a200_<serial> (default /a200_0000)",
-    )  # fmt: skip
-    g.add_argument(
-        "--twist-stamped", action="store_true",
-        help="cmd_vel carries geometry_msgs/TwistStamped (newer Clearpath releases), not Twist",
-    )  # fmt: skip
-    where = g.add_mutually_exclusive_group()
-    where.add_argument(
-        "--loopback", action="store_true",
-        help="keep DDS on this host: write and use a loopback-only Cyclone config (no multicast)",
-    )  # fmt: skip
-    where.add_argument(
-        "--interface", metavar="IFACE",
-        help="bind DDS to this network interface (eth0, wlan0), multicast discovery unless --peer",
-    )  # fmt: skip
-    g.add_argument(
-        "--peer", action="append", default=[], metavar="ADDR",
-        help="unicast discovery peer (the other machine's address); repeatable; with --interface",
-    )  # fmt: skip
-
-
-@contextlib.contextmanager
-def ros2_setup(args: argparse.Namespace) -> Iterator[tuple[Ros2Config, str | None]]:
-    """The ``Ros2Config`` of ``add_ros2_arguments``' options, with the Cyclone config in place.
-
-    Options missing from ``args`` take their defaults, so a parser that defines only
-    ``--domain-id`` and ``--namespace`` works too.
-
-    With ``--loopback`` or ``--interface`` a Cyclone XML is written to a temporary file and
-    ``CYCLONEDDS_URI`` set to it (restored, and the file removed, on exit); otherwise the
-    environment's ``CYCLONEDDS_URI`` (or Cyclone's default: multicast on the default interface)
-    applies. Yields ``(config, note)``, ``note`` saying which DDS config is in use. Enter it
-    before the first DDS participant of the process is created.
-    """
-    from twinnav.robots.ros2.config import HUSKY_NAMESPACE, Ros2Config, write_dds_config
-
-    namespace = getattr(args, "namespace", None)
-    domain_id = getattr(args, "domain_id", None)
-    loopback = bool(getattr(args, "loopback", False))
-    interface = getattr(args, "interface", None)
-    peers = list(getattr(args, "peer", None) or [])
-    overrides: dict = {"twist_stamped": bool(getattr(args, "twist_stamped", False))}
-    overrides["namespace"] = namespace or HUSKY_NAMESPACE
-    if domain_id is not None:
-        overrides["domain_id"] = domain_id
-    config = Ros2Config.from_env(**overrides)
-    if peers and not interface:
-        raise ValueError("--peer needs --interface (with --loopback the peer is 127.0.0.1)")
-    if not (loopback or interface):
-        yield config, os.environ.get("CYCLONEDDS_URI") or "Cyclone default (multicast)"
-        return
-    interface = "lo" if loopback else interface
-    fd, name = tempfile.mkstemp(prefix="twinnav-cyclonedds-", suffix=".xml")
-    os.close(fd)
-    path = Path(name)
-    previous = os.environ.get("CYCLONEDDS_URI")
-    try:
-        options = {"peers": peers, "multicast": False} if peers else {}
-        if interface != "lo" and not peers:
-            options = {"multicast": True}
-        uri = write_dds_config(path, interface, **options)
-        os.environ["CYCLONEDDS_URI"] = uri
-        how = "loopback only" if interface == "lo" else f"interface {interface}"
-        yield config, f"{how} ({uri})"
-    finally:
-        if previous is None:
-            os.environ.pop("CYCLONEDDS_URI", None)
-        else:
-            os.environ["CYCLONEDDS_URI"] = previous
-        path.unlink(missing_ok=True)
+# DDS options, shared with any command that talks to the same robot: see twinnav.robots.ros2.setup
 
 
 # --------------------------------------------------------------------------------------------
@@ -515,7 +433,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         print("twinnav: error: robot-sim needs cyclonedds: pip install 'twinnav[ros2]'",
               file=sys.stderr)  # fmt: skip
         return EXIT_USER_ERROR
-    except ValueError as exc:  # ScenarioError and RealityError are ValueErrors
+    except (TwinnavError, ValueError) as exc:  # a bad option, scenario, profile, namespace
         print(f"twinnav: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
     return 0

@@ -6,17 +6,30 @@
   Cyclone XML (loopback-only by default) that ``CYCLONEDDS_URI`` must name before the first
   participant is created.
 - ``messages``: the ROS 2 message structs and their conversions; ``bench``: a latency benchmark.
+- ``setup``: the CLI's DDS options and their checks; ``node``: what both sides share.
 """
 
-from twinnav.robots.ros2.client import Ros2Robot
-from twinnav.robots.ros2.config import (
-    Ros2Config,
-    dds_config_xml,
-    domain_id_for_process,
-    use_dds_config,
-    write_dds_config,
-)
-from twinnav.robots.ros2.server import RobotBody, RobotServer
+import importlib
+
+# cyclonedds is an optional extra: the names below load on first use, so that
+# ``twinnav.robots.ros2.setup`` (the CLI options) imports without it.
+_HOMES = {
+    "Ros2Robot": "client",
+    "RobotBody": "server",
+    "RobotServer": "server",
+    "Ros2Config": "config",
+    "dds_config_xml": "config",
+    "domain_id_for_process": "config",
+    "use_dds_config": "config",
+    "write_dds_config": "config",
+}
+
+
+def __getattr__(name: str):
+    if name not in _HOMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
+
 
 __all__ = [
     "RobotBody",
