@@ -2,8 +2,8 @@
 
 ::
 
-    dash = Dashboard(runtime)            # 127.0.0.1, a free port, no token needed on loopback
-    url = dash.start()                   # hooks into the runtime, prints and returns the URL
+    dash = Dashboard(runtime)            # 127.0.0.1, a free port, a random control token
+    url = dash.start()                   # hooks in, prints and returns http://...:PORT/?token=...
     runtime.run()                        # the page follows the mission live
     dash.stop()
 
@@ -20,18 +20,24 @@ over, hand back, EMERGENCY STOP and release. Keys go to the runtime's
 :class:`~twinnav.dashboard.web_human.WebHuman` and are refused unless a retraining allows a
 human. The emergency stop calls ``runtime.emergency_stop`` at once, from the server's thread.
 
-Security. The server binds 127.0.0.1 unless told otherwise. Any other address needs a token
-(one is generated with :func:`secrets.token_urlsafe` and printed when none is given); with a
-token, the page (``/?token=``), the WebSocket handshake (``/ws?token=``) and every control
-message must carry it: a wrong or missing one gets 403 (page, handshake) or a close with code
-1008 (policy violation). On loopback the Host header must name a loopback address (no DNS
-rebinding); a browser's WebSocket must come from this page's own origin (no cross-site
-WebSocket hijacking). Controls are rate-limited per connection, the page forbids framing.
+Security. The server binds 127.0.0.1 unless told otherwise. There is always a control token
+(given, or one from :func:`secrets.token_urlsafe`, printed in the URL as Jupyter does) unless
+``require_token=False`` opts out, which only a loopback bind allows. Release, take over, hand
+back and keys must carry it (``"token"``): a missing one gets an error reply, a wrong one an
+error and a close with code 1008 (policy violation). The EMERGENCY STOP needs no token: anyone
+who can open the page may stop the robot. On loopback the page and the live view need no token;
+on any other address the page (``/?token=``) and the WebSocket handshake (``/ws?token=``) need it
+too (403 without). On loopback the Host header must name a loopback address (no DNS rebinding); a
+browser's WebSocket must come from this page's own origin (no cross-site WebSocket hijacking).
+Controls are rate-limited per connection, repeated log lines are rate-limited
+(:mod:`~twinnav.dashboard.logthrottle`), the page forbids framing. A ninth page is accepted and
+closed at once with code 1013 (try again later), so that the page can say why.
 """
 
 from __future__ import annotations
 
 import asyncio
+import errno
 import ipaddress
 import json
 import logging
@@ -44,6 +50,7 @@ import time
 from importlib import resources
 from urllib.parse import urlsplit
 
+from twinnav.dashboard.logthrottle import ThrottledLog
 from twinnav.dashboard.mailbox import Mailbox
 from twinnav.dashboard.protocol import (
     CONTROL_BURST,
@@ -55,6 +62,7 @@ from twinnav.dashboard.protocol import (
 )
 from twinnav.dashboard.state import RETRAINING_MODES, History, state_from_runtime
 from twinnav.dashboard.web_human import WebHuman
+from twinnav.errors import UserError
 from twinnav.twin.modes import Transition
 
 log = logging.getLogger(__name__)
@@ -64,7 +72,9 @@ MAX_CLIENTS = 8  # concurrent pages; more are refused (1013, try again later)
 WS_MAX_FRAME = 64 * 1024  # [bytes] frames above this close the connection (1009) in uvicorn;
 # between MAX_MESSAGE_BYTES and this, a frame gets an error reply
 POLICY_VIOLATION = 1008  # WebSocket close code: wrong or missing token
-TRY_AGAIN_LATER = 1013
+TRY_AGAIN_LATER = 1013  # WebSocket close code: MAX_CLIENTS pages are open already
+NEEDS_TOKEN = ("this control needs the token: open the URL with ?token= that the twin printed "
+               "(the emergency stop works without)")  # fmt: skip
 START_TIMEOUT = 10.0  # [s] for uvicorn to come up
 STOP_TIMEOUT = 5.0  # [s] for it to go down
 LOOPBACK_NAMES = {"localhost", "127.0.0.1", "::1"}
@@ -95,24 +105,23 @@ class Dashboard:
     """The web view of one :class:`~twinnav.twin.runtime.TwinRuntime`; also a context manager.
 
     ``host``/``port``: where to listen (port 0: a free one, see :attr:`port` after start).
-    ``token``: required of every client; generated when ``host`` is not loopback and none is
-    given. ``human``: where the page's keys go (default: the runtime's human if a WebHuman).
+    ``token``: required for every control but the emergency stop (and, off loopback, for the
+    page); generated when none is given. ``require_token=False``: no token at all (loopback
+    only: a trusted machine). ``human``: where the page's keys go (default: the runtime's human
+    if a WebHuman).
     ``send_period`` [s]: the shortest time between two states sent to one client (default:
     the control period). ``quiet``: do not print the URL at start.
     """
 
     def __init__(self, runtime, host: str = "127.0.0.1", port: int = 0,
-                 token: str | None = None, *, human: WebHuman | None = None,
+                 token: str | None = None, *, require_token: bool = True,
+                 human: WebHuman | None = None,
                  send_period: float | None = None, control_rate: float = CONTROL_RATE,
                  quiet: bool = False):  # fmt: skip
         self.runtime = runtime
         self.host = host
-        self.port = int(port)
-        if token is None and not is_loopback(host):
-            token = secrets.token_urlsafe(24)
-        if token is not None and (not isinstance(token, str) or not token):
-            raise ValueError("the token must be a non-empty string")
-        self.token = token
+        self.port = _check_port(port)
+        self.token = _choose_token(host, token, require_token)
         if human is None and isinstance(runtime.human, WebHuman):
             human = runtime.human
         self.human = human
@@ -135,6 +144,7 @@ class Dashboard:
         self._remove_waker = None
         self._client_events: set[asyncio.Event] = set()
         self._json_cache: tuple[int, str] = (0, "")
+        self.log = ThrottledLog(log)
         static = resources.files("twinnav.dashboard") / "static"
         self._index = (static / "index.html").read_text("utf-8")
         self._static = {
@@ -296,9 +306,12 @@ class Dashboard:
             return PlainTextResponse(f"403 forbidden: {why}\n", 403, headers=SECURITY_HEADERS)
 
         async def page(request):
-            why = self._refusal(request.headers, request.query_params.get("token"), False)
+            why = self._refusal(request.headers, request.query_params.get("token"), False,
+                                token_needed=not is_loopback(self.host))  # fmt: skip
             if why:
-                log.warning("dashboard: page refused to %s: %s", _peer(request), why)
+                self.log.warning(
+                    "refused", "dashboard: page refused to %s: %s", _peer(request), why
+                )
                 return forbidden(why)
             return Response(self._index, media_type="text/html", headers=SECURITY_HEADERS)
 
@@ -334,12 +347,16 @@ class Dashboard:
         return secrets.compare_digest(token.encode(), self.token.encode())
 
     async def _websocket(self, ws) -> None:
-        why = self._refusal(ws.headers, ws.query_params.get("token"), True)
+        why = self._refusal(ws.headers, ws.query_params.get("token"), True,
+                            token_needed=not is_loopback(self.host))  # fmt: skip
         if why:
-            log.warning("dashboard: WebSocket refused to %s: %s", _peer(ws), why)
+            self.log.warning("refused", "dashboard: WebSocket refused to %s: %s", _peer(ws), why)
             await ws.close(code=POLICY_VIOLATION)  # before accept: uvicorn answers 403
             return
         if len(self._client_events) >= MAX_CLIENTS:
+            self.log.warning("full", "dashboard: more than %d pages; %s told to try again later",
+                             MAX_CLIENTS, _peer(ws))  # fmt: skip
+            await ws.accept()  # accepted, so that the close code reaches the page
             await ws.close(code=TRY_AGAIN_LATER)
             return
         await ws.accept()
@@ -363,7 +380,7 @@ class Dashboard:
                     break
         except Exception as e:  # a vanished client
             if type(e).__name__ not in ("WebSocketDisconnect", "ClientDisconnected"):
-                log.warning("dashboard: connection error: %r", e)
+                self.log.warning("connection", "dashboard: connection error: %r", e)
         finally:
             self._client_events.discard(event)
             sender.cancel()
@@ -379,10 +396,14 @@ class Dashboard:
             return {"type": "error", "message": str(e)}, False
         if ctl.type not in UNLIMITED_TYPES and not limiter.allow(now):
             return self._dropped(limiter, now), False
-        if not self._token_ok(ctl.token):
-            log.warning("dashboard: control message with a %s token; closing",
-                        "missing" if ctl.token is None else "wrong")  # fmt: skip
-            return {"type": "error", "message": "wrong or missing token"}, True
+        if ctl.type != "estop" and not self._token_ok(ctl.token):  # anyone may stop the robot
+            if ctl.token is None:
+                reply = {"type": "error", "action": ctl.type, "message": NEEDS_TOKEN}
+                if ctl.id is not None:
+                    reply["id"] = ctl.id
+                return reply, False
+            self.log.warning("token", "dashboard: control message with a wrong token; closing")
+            return {"type": "error", "message": "wrong token"}, True
         reply = {"type": "ok", "action": ctl.type}
         if ctl.id is not None:
             reply["id"] = ctl.id
@@ -405,7 +426,7 @@ class Dashboard:
         if ctl.type == "estop":
             rt.emergency_stop(ESTOP_REASON)
             self.mailbox.update(lambda s: {**s, "estop": rt.estopped, "command": [0.0, 0.0]})
-            log.warning("dashboard: EMERGENCY STOP")
+            self.log.warning("estop", "dashboard: EMERGENCY STOP")
             return None
         if ctl.type == "release":
             rt.release()
@@ -498,15 +519,52 @@ def pace(runtime, speed: float = 1.0) -> None:
     runtime.on_cycle = on_cycle
 
 
+def _check_port(port) -> int:
+    """``port`` as an int in 0..65535 (0: a free one), else ``UserError``."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise UserError(f"dashboard --port must be an integer in 0..65535 (0: a free one), "
+                        f"got {port!r}")  # fmt: skip
+    return port
+
+
+def _choose_token(host: str, token, require_token: bool) -> str | None:
+    """The control token: ``token``, a random one, or None when opted out (loopback only)."""
+    if not require_token:
+        if token is not None:
+            raise UserError("dashboard: --token and --no-token together")
+        if not is_loopback(host):
+            raise UserError(f"dashboard: --no-token only with a loopback --host, not {host!r}: "
+                            f"anyone on the network could drive the robot")  # fmt: skip
+        return None
+    if token is None:
+        return secrets.token_urlsafe(24)
+    if not isinstance(token, str) or not token.strip() or len(token) > 256:
+        raise UserError("dashboard --token must be a non-empty string of at most 256 characters")
+    return token
+
+
 def _bind(host: str, port: int) -> socket.socket:
-    infos = socket.getaddrinfo(host or None, port, type=socket.SOCK_STREAM,
-                               flags=socket.AI_PASSIVE)  # fmt: skip
+    """A listening-ready socket on ``host``:``port``; ``UserError`` if that cannot be had."""
+    try:
+        infos = socket.getaddrinfo(host or None, port, type=socket.SOCK_STREAM,
+                                   flags=socket.AI_PASSIVE)  # fmt: skip
+    except socket.gaierror as exc:
+        raise UserError(f"dashboard --host {host!r}: unknown address ({exc.strerror})") from None
     family, kind, proto, _, addr = infos[0]
     sock = socket.socket(family, kind, proto)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-    if family == socket.AF_INET6:
-        sock.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 0)
-    sock.bind(addr)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        if family == socket.AF_INET6:
+            sock.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 0)
+        sock.bind(addr)
+    except OSError as exc:
+        sock.close()
+        if exc.errno == errno.EADDRINUSE:
+            raise UserError(
+                f"dashboard --port {port}: already in use on {host} (another "
+                f"dashboard or program); pick another, or 0 for a free one"
+            ) from None
+        raise UserError(f"dashboard: cannot listen on {host}:{port}: {exc.strerror}") from None
     return sock
 
 

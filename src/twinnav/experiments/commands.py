@@ -221,7 +221,8 @@ def twin(args) -> int:
         def on_runtime(rt):
             if args.robot != "ros2":
                 pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
-            dash = Dashboard(rt, host=args.host, port=args.port)
+            dash = Dashboard(rt, host=args.host, port=args.port, token=getattr(args, "token", None),
+                             require_token=not getattr(args, "no_token", False))  # fmt: skip
             dash.start()
             return dash.stop
 

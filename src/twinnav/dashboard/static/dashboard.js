@@ -39,7 +39,7 @@ function connect() {
   const proto = location.protocol === "https:" ? "wss:" : "ws:";
   const q = token ? "?token=" + encodeURIComponent(token) : "";
   ws = new WebSocket(proto + "//" + location.host + "/ws" + q);
-  ws.onopen = () => setConn("connected", false);
+  ws.onopen = () => setConn(token ? "connected" : "connected, view and emergency stop only (no token)", false);
   ws.onmessage = (ev) => {
     let msg;
     try { msg = JSON.parse(ev.data); } catch (e) { return; }
@@ -53,6 +53,12 @@ function connect() {
       refused = true;
       setConn("refused: wrong or missing token", true);
       setMode("DISCONNECTED", "the server refused this page (token)");
+      return;
+    }
+    if (ev.code === 1013) {  // the server has as many pages as it serves: wait, then retry
+      setConn("too many pages open (at most 8); retrying...", true);
+      setMode("DISCONNECTED", "the server is full: close another dashboard page");
+      setTimeout(connect, 5 * RECONNECT_MS);
       return;
     }
     setConn("disconnected; retrying...", true);
