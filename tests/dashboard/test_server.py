@@ -286,11 +286,12 @@ def test_a_port_in_use_is_one_clear_user_error(still_runtime):
     port = taken.getsockname()[1]
     try:
         rt = still_runtime("hitl")
+        before = rt.on_cycle
         d = Dashboard(rt, port=port, quiet=True)
         with pytest.raises(UserError) as e:
             d.start()
         assert f"--port {port}: already in use" in str(e.value) and "\n" not in str(e.value)
-        d.stop()
+        assert rt.on_cycle is before  # refused before hooking into the runtime
     finally:
         taken.close()
 

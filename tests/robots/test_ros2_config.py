@@ -1,5 +1,10 @@
 """ROS 2 link configuration: topic names, QoS profiles, the Cyclone DDS XML. No participant here."""
 
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import xml.etree.ElementTree as ET
 
 import pytest
@@ -8,7 +13,9 @@ pytest.importorskip("cyclonedds")  # the ros2 extra
 
 from cyclonedds.qos import Policy  # noqa: E402
 
+from twinnav.errors import UserError  # noqa: E402
 from twinnav.robots.ros2 import config as c  # noqa: E402
+from twinnav.robots.ros2 import setup  # noqa: E402
 
 NS = "{https://cdds.io/config}"
 
@@ -121,3 +128,56 @@ def test_domain_id_for_process():
     assert ids <= set(range(1, c.MAX_SAFE_DOMAIN_ID + 1))
     assert c.domain_id_for_process(1000) != c.domain_id_for_process(1001)
     assert c.domain_id_for_process(1000, offset=1) == c.domain_id_for_process(1001)
+
+
+def test_setup_checks_domain_ids_interfaces_and_namespaces_with_one_line(monkeypatch):
+    def args(*argv):
+        parser = argparse.ArgumentParser()
+        setup.add_ros2_arguments(parser)
+        return parser.parse_args(list(argv))
+
+    monkeypatch.delenv("ROS_DOMAIN_ID", raising=False)
+    assert setup.config_from_args(args("--domain-id", "232")).domain_id == 232
+    assert setup.config_from_args(args()).domain_id == 0
+    for argv, words in [
+        (("--domain-id", "233"), "--domain-id must be in 0..232"),
+        (("--domain-id", "-1"), "--domain-id must be in 0..232"),
+        (("--namespace", "9lives"), "--namespace '9lives'"),
+    ]:
+        with pytest.raises(UserError, match=words):
+            setup.config_from_args(args(*argv))
+    monkeypatch.setenv("ROS_DOMAIN_ID", "abc")
+    with pytest.raises(UserError, match="ROS_DOMAIN_ID='abc' is not an integer"):
+        setup.config_from_args(args())
+    monkeypatch.setenv("ROS_DOMAIN_ID", "500")
+    with pytest.raises(UserError, match="ROS_DOMAIN_ID must be in 0..232"):
+        setup.config_from_args(args())
+    assert "lo" in setup.network_interfaces()
+    with pytest.raises(UserError, match="no such network interface"):
+        with setup.ros2_setup(args("--interface", "nosuch0", "--domain-id", "1")):
+            pass
+
+
+def test_stale_xml_of_dead_processes_is_swept_and_live_ones_kept(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    dead_pid = int(dead.stdout)
+    stale = tmp_path / f"twinnav-cyclonedds-{dead_pid}-abc123.xml"
+    mine = tmp_path / f"twinnav-cyclonedds-{os.getpid()}-def456.xml"
+    other = tmp_path / "twinnav-cyclonedds-notapid.xml"  # not our pattern: left alone
+    for path in (stale, mine, other):
+        path.write_text("<CycloneDDS/>")
+    assert setup.remove_stale_configs(tmp_path) == [stale]
+    assert not stale.exists() and mine.exists() and other.exists()
+
+
+def test_the_xml_is_removed_when_the_context_ends_by_an_exception(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("CYCLONEDDS_URI", raising=False)
+    with pytest.raises(RuntimeError, match="boom"):
+        with setup.ros2_setup(argparse.Namespace(loopback=True, domain_id=3)) as (cfg, note):
+            (path,) = tmp_path.glob("twinnav-cyclonedds-*.xml")
+            assert os.environ["CYCLONEDDS_URI"] == path.as_uri() and "loopback" in note
+            assert cfg.domain_id == 3
+            raise RuntimeError("boom")
+    assert list(tmp_path.iterdir()) == [] and "CYCLONEDDS_URI" not in os.environ

@@ -459,6 +459,37 @@ def test_malformed_and_out_of_order_messages_are_dropped(participant, config, ca
         assert sum(f"[{kind}]" in r.getMessage() for r in lines) == 1, kind
 
 
+def test_a_new_publishers_first_message_is_taken_even_if_stamped_earlier(config, caplog):
+    """A restarted robot: its odometry starts over (stamps and pose); the twin must see it."""
+    body = Body()
+
+    def odom_writer(participant):
+        topic = Topic(participant, dds_topic(config.odom), m.OdometryMsg)
+        return DataWriter(participant, topic, qos=config.odom_qos.to_dds(writer=True))
+
+    first, second = DomainParticipant(DOMAIN), DomainParticipant(DOMAIN)
+    with caplog.at_level(logging.WARNING), Ros2Robot(config) as robot:
+        old = odom_writer(first)
+        wait_for(lambda: old.get_publication_matched_status().current_count > 0)
+        old.write(m.odometry_to_msg(dataclasses.replace(body.odometry(), stamp=100.0, x=4.5)))
+        wait_for(lambda: robot.latest_odometry() is not None)
+        old.write(m.odometry_to_msg(dataclasses.replace(body.odometry(), stamp=99.0, x=4.4)))
+        wait_for(lambda: robot.drop_counts.get("odom/out_of_order") == 1)  # same publisher
+        assert robot.publisher_changes == {"scan": 0, "odom": 0}
+        first.__del__()  # the robot process dies ...
+        new = odom_writer(second)  # ... and a new one starts, its clock behind, its pose at 0
+        wait_for(lambda: new.get_publication_matched_status().current_count > 0)
+        new.write(m.odometry_to_msg(dataclasses.replace(body.odometry(), stamp=10.0, x=0.0)))
+        wait_for(lambda: robot.latest_odometry().x == 0.0)
+        assert robot.latest_odometry().stamp == 10.0
+        assert robot.publisher_changes == {"scan": 0, "odom": 1}
+        assert robot.drop_counts == {"odom/out_of_order": 1}
+        new.write(m.odometry_to_msg(dataclasses.replace(body.odometry(), stamp=9.0, x=0.1)))
+        wait_for(lambda: robot.drop_counts.get("odom/out_of_order") == 2)  # ordered again
+    second.__del__()
+    assert sum("new publisher" in r.getMessage() for r in caplog.records) == 1
+
+
 # -- the link across two processes -------------------------------------------------------------
 
 SERVER_CHILD = """

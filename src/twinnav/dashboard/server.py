@@ -238,10 +238,10 @@ class Dashboard:
             return self.url
         import uvicorn
 
+        sock = _bind(self.host, self.port)  # a busy port: UserError, nothing hooked in yet
         self.attach()
         self._remove_waker = self.mailbox.add_waker(self._wake_from_thread)
         self.refresh(force=True)
-        sock = _bind(self.host, self.port)
         self.port = sock.getsockname()[1]
         config = uvicorn.Config(
             self.app, log_level="warning", access_log=False, lifespan="off",
