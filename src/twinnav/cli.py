@@ -113,11 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     s.add_argument("--scenario", default="test-static", help=_scenario_help())
     s.add_argument(
-        "--teleop",
-        choices=["scripted", "keyboard"],
-        default="scripted",
-        help="keyboard: you are the operator",
-    )
+        "--operator", "--teleop", dest="operator",
+        choices=["scripted", "keyboard"], default="scripted",
+        help="who assists retraining; keyboard: you are the operator",
+    )  # fmt: skip
     s.add_argument("--reality", default="default", help="ideal, default, harsh or a YAML file")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--model", help="policy file or run folder (default: the shipped model)")
@@ -195,7 +194,10 @@ def build_parser() -> argparse.ArgumentParser:
         "drives a simulated physical robot on raw scans",
     )
     s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
-    s.add_argument("--operator", choices=["scripted", "keyboard"], default="scripted")
+    s.add_argument(
+        "--operator", "--teleop", dest="operator", choices=["scripted", "keyboard"],
+        default="scripted", help="who assists retraining with --method hitl",
+    )  # fmt: skip
     s.add_argument("--json", help="write the report to this JSON file")
     s.add_argument("--log", help="record the missions to this MCAP file")
     s.add_argument(
@@ -218,11 +220,25 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--model", help="policy file or run folder (default: the shipped model)")
     s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
     s.add_argument(
-        "--teleop",
-        choices=["scripted", "keyboard", "web"],
-        default="scripted",
-        help="who assists retraining with --method hitl",
+        "--operator", "--teleop", dest="operator",
+        choices=["scripted", "keyboard", "web", "ros2"], default="scripted",
+        help="who assists retraining with --method hitl; ros2: a geometry_msgs/Twist on "
+        "<namespace>/twin/teleop (teleop_twist_keyboard or teleop_twist_joy, remapped)",
+    )  # fmt: skip
+    s.add_argument("--publish", action="store_true",
+                   help="publish twin/markers, twin/mode, twin/path and /tf on ROS 2 for a "
+                   "simulated robot too (always on with --robot ros2)")  # fmt: skip
+    s.add_argument("--map", metavar="FILE.yaml|ros",
+                   help="the known world from a ROS map: a map_server YAML + PGM (SLAM Toolbox's "
+                   "save) or `ros` for the latched nav_msgs/OccupancyGrid on /map")  # fmt: skip
+    s.add_argument(
+        "--start",
+        metavar="X,Y,YAW",
+        help="with --map: the robot's start pose in the map frame (default 0,0,0)",
     )
+    s.add_argument("--goal", metavar="X,Y|ros",
+                   help="the goal in the map frame, or `ros`: the next goal_pose (rviz2's 2D "
+                   "Goal Pose); with --map the default is ros")  # fmt: skip
     s.add_argument("--gif", help="write an animated GIF of the mission")
     s.add_argument("--json", help="write the mission report as JSON")
     s.add_argument("--log", help="record the mission to this MCAP file")
@@ -231,15 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--port", type=int, default=8765, help="dashboard port (default 8765)")
     s.add_argument("--token", default=None, help="dashboard control token (default: a random one)")
     s.add_argument("--no-token", action="store_true", help="no dashboard token (loopback only)")
-    s.add_argument("--domain-id", type=int, default=None, help="ROS 2 domain id (--robot ros2)")
-    s.add_argument("--namespace", default=None, help="ROS 2 namespace, e.g. /a200_0000")
-    s.add_argument("--twist-stamped", action="store_true", help="send TwistStamped commands")
-    s.add_argument(
-        "--loopback",
-        action="store_true",
-        help="DDS on the loopback interface only (a robot-sim on this machine)",
-    )
-    s.add_argument("--interface", default=None, help="DDS network interface to the robot")
+    from twinnav.robots.ros2.setup import add_ros2_arguments
+
+    add_ros2_arguments(s)
     s.add_argument(
         "--retrain-seconds",
         type=float,
@@ -262,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--train", action="store_true", help="pre-train a model first")
     s.add_argument("--model", help="policy run folder (default: the shipped model)")
     s.add_argument("--reality", default="default", help="reality profile (default: default)")
+    s.add_argument("--operator", "--teleop", dest="operator", choices=["scripted"],
+                   default="scripted", help="who assists hitl: the scripted operator, so the "
+                   "comparison is reproducible")  # fmt: skip
     s.set_defaults(func=cmd_reproduce)
 
     s = sub.add_parser(

@@ -26,7 +26,7 @@ def test_husky_defaults():
     assert cfg.odom == "/a200_0000/platform/odom"
     assert cfg.scan == "/a200_0000/sensors/lidar2d_0/scan"
     assert c.dds_topic(cfg.scan) == "rt/a200_0000/sensors/lidar2d_0/scan"
-    assert (cfg.domain_id, cfg.twist_stamped) == (0, False)
+    assert (cfg.domain_id, cfg.twist_stamped) == (0, None)  # None: discovered
 
 
 def test_husky_variants():

@@ -200,31 +200,60 @@ def _human(method: str, teleop: str, scenario, seed: int):
 
 
 def twin(args) -> int:
-    from twinnav.experiments.missions import load_pretrained, run_mission
-    from twinnav.experiments.recording import MissionRecorder
+    from twinnav.experiments.missions import load_pretrained
     from twinnav.sim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     pre = load_pretrained(args.model)
-    if args.teleop == "web" and args.method == "hitl":
+    if not _wants_ros2(args):
+        return _twin_mission(args, sc, pre, _operator(args, sc), None)
+    from twinnav.experiments.ros2_mission import Ros2Session
+    from twinnav.robots.ros2.setup import ros2_setup
+
+    with ros2_setup(args) as (config, note):
+        print(f"ROS 2: namespace {config.namespace}, domain {config.domain_id}, {note}")
+        with Ros2Session(args, sc, config).open() as ros:
+            human = ros.human or _operator(args, ros.scenario)
+            return _twin_mission(args, ros.scenario, pre, human, ros)
+
+
+def _wants_ros2(args) -> bool:
+    from twinnav.experiments.ros2_mission import wants_ros2
+
+    return wants_ros2(args)
+
+
+def _operator(args, sc):
+    if args.operator == "web" and args.method == "hitl":
         from twinnav.dashboard import WebHuman
 
-        human = WebHuman()
         args.dashboard = True  # the web operator needs the page
-    else:
-        human = _human(args.method, args.teleop, sc, args.seed)
+        return WebHuman()
+    if args.operator == "ros2":
+        return None  # made by the ROS 2 session
+    return _human(args.method, args.operator, sc, args.seed)
+
+
+def _twin_mission(args, sc, pre, human, ros) -> int:
+    from twinnav.experiments.missions import run_mission
+    from twinnav.experiments.recording import MissionRecorder
+
     recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
-    on_runtime = None
-    if args.dashboard:
+    live = ros.live if ros is not None else None
+
+    def on_runtime(rt):
+        if live is not None:
+            live.attach(rt)
+        if not args.dashboard:
+            return None
         from twinnav.dashboard import Dashboard, pace
 
-        def on_runtime(rt):
-            if args.robot != "ros2":
-                pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
-            dash = Dashboard(rt, host=args.host, port=args.port, token=getattr(args, "token", None),
-                             require_token=not getattr(args, "no_token", False))  # fmt: skip
-            dash.start()
-            return dash.stop
+        if args.robot != "ros2":
+            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
+        dash = Dashboard(rt, host=args.host, port=args.port, token=getattr(args, "token", None),
+                         require_token=not getattr(args, "no_token", False))  # fmt: skip
+        dash.start()
+        return dash.stop
 
     kwargs = dict(
         settings=_settings(args),
@@ -236,15 +265,10 @@ def twin(args) -> int:
         measure_forgetting=args.method != "td3",
         on_runtime=on_runtime,
     )
+    if ros is not None and ros.link is not None:
+        kwargs.update(ros2_config=ros.config, ros2_link=ros.link)
     try:
-        if args.robot == "ros2":
-            from twinnav.robots.robot_sim import ros2_setup
-
-            with ros2_setup(args) as (config, note):
-                print(f"ROS 2: namespace {config.namespace}, domain {config.domain_id}, {note}")
-                rep = run_mission(sc, args.method, pre, ros2_config=config, **kwargs)
-        else:
-            rep = run_mission(sc, args.method, pre, **kwargs)
+        rep = run_mission(sc, args.method, pre, **kwargs)
     finally:
         if hasattr(human, "close"):
             human.close()

@@ -5,7 +5,7 @@ A twin mission on ``test-static`` (the paper's scene a, a layout the policy neve
 so the demo uses the scene where it needs help. The pre-trained policy acts
 in the twin; the safety check halts the physical robot when the clearance drops under 1 m or a
 collision is predicted; the model retrains in the twin from that snapshot with a scripted operator
-(or the person at the terminal, ``--teleop keyboard``) steering the first steps; then it resumes.
+(or the person at the terminal, ``--operator keyboard``) steering the first steps; then it resumes.
 Writes ``twin.gif``, ``summary.md`` and ``summary.json`` to the output folder.
 """
 
@@ -110,7 +110,7 @@ def main(args) -> int:
     run(
         out=args.out,
         scenario=args.scenario,
-        teleop=args.teleop,
+        teleop=args.operator,
         reality=args.reality,
         seed=args.seed,
         model=args.model,

@@ -196,8 +196,13 @@ def run_mission(
     on_retrain=None,
     on_runtime=None,
     ros2_config=None,
+    ros2_link=None,
 ) -> MissionReport:
-    """One mission of ``method`` (td3, td3dt, hitl) with a fresh copy of the pre-trained model."""
+    """One mission of ``method`` (td3, td3dt, hitl) with a fresh copy of the pre-trained model.
+
+    ``ros2_link``: a connected ``Ros2Robot`` to drive (``robot="ros2"``; the caller closes it),
+    else one is made from ``ros2_config``.
+    """
     from twinnav.robots.simulated import SimulatedRobot
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -221,8 +226,8 @@ def run_mission(
         from twinnav.robots.frames import ArenaFrame
         from twinnav.robots.ros2.link import Ros2Robot
 
-        link = Ros2Robot(ros2_config)
-        if not link.wait_connected(10.0):
+        link = ros2_link or Ros2Robot(ros2_config)
+        if ros2_link is None and not link.wait_connected(10.0):
             link.close()
             from twinnav.errors import UserError
 
@@ -256,7 +261,7 @@ def run_mission(
     finally:
         if stop is not None:
             stop()
-        if robot == "ros2":
+        if robot == "ros2" and ros2_link is None:
             phys.robot.close()
     forgetting = []
     if before is not None and res.retrainings:

@@ -405,6 +405,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="print a status line (pose, true clearance, collided) every S seconds",
     )  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print JSON lines instead of text")
+    parser.add_argument(
+        "--map", metavar="FILE.yaml",
+        help="the true world from a ROS map (map_server YAML + PGM) instead of --scenario",
+    )  # fmt: skip
+    parser.add_argument(
+        "--start", metavar="X,Y,YAW", default="0,0,0",
+        help="with --map: the start pose in the map frame (default 0,0,0)",
+    )  # fmt: skip
     add_ros2_arguments(parser)
 
 
@@ -421,9 +429,17 @@ def run_from_args(args: argparse.Namespace) -> int:
             raise ValueError(f"--status-every must be positive, got {args.status_every}")
         if not args.rate > 0:
             raise ValueError(f"--rate must be positive, got {args.rate}")
+        scenario = args.scenario
+        if getattr(args, "map", None):
+            from twinnav.sim.rosmap import load_map, world_from_map
+
+            start = tuple(float(v) for v in args.start.split(","))
+            if len(start) != 3:
+                raise ValueError(f"--start {args.start!r}: expected X,Y,YAW")
+            scenario = world_from_map(load_map(args.map), start).scenario
         with ros2_setup(args) as (config, note):
             run_robot_sim(
-                args.scenario, args.reality, args.seed, config, rate_hz=args.rate,
+                scenario, args.reality, args.seed, config, rate_hz=args.rate,
                 duration=args.duration, status_every=args.status_every, json_lines=args.json,
                 dds_note=note,
             )  # fmt: skip

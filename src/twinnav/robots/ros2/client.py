@@ -13,6 +13,15 @@ counted in ``publisher_changes`` and logged once.
 
 Ages and ``link_age`` are measured with the local monotonic clock, so they do not depend on the
 two machines' clocks agreeing; stamps are on the robot's clock (``clock``, default ``time.time``).
+
+From the robot's own stack (:mod:`.stack`) it also takes ``/tf_static``: a scan whose
+``frame_id`` is a frame other than ``base_link`` is brought into ``base_link`` by the lidar's
+mounting pose (:func:`.tf.transform_scan`; scans of a frame not yet in the tree are dropped as
+``scan/unknown_frame`` until its transform arrives), the latest ``goal_pose`` (``latest_goal``,
+``wait_for_goal``) and the latest ``/map`` (``latest_map``, ``wait_for_map``). With
+``config.twist_stamped`` None, the command type is the one the robot's ``cmd_vel`` subscriber is
+discovered with; commands sent before it is known go nowhere and are counted as
+``cmd_vel/no_subscriber``.
 """
 
 from __future__ import annotations
@@ -53,6 +62,9 @@ from twinnav.robots.ros2.node import (
     matched_subscriptions,
     wait_until,
 )
+from twinnav.robots.ros2.stack import CmdTypeProbe, Goal, StackInputs
+from twinnav.robots.ros2.tf import transform_scan
+from twinnav.sim.rosmap import OccupancyMap
 
 
 class Ros2Robot:
@@ -70,6 +82,8 @@ class Ros2Robot:
         The robot's clock [s] (``now()``, and the stamp of ``TwistStamped`` commands).
     log_interval_s
         Minimum time [s] between two log lines about the same kind of dropped message.
+    node_name
+        The ROS node name ``ros2 node list`` shows (under the config's namespace).
     """
 
     def __init__(
@@ -81,6 +95,7 @@ class Ros2Robot:
         max_beams: int = DEFAULT_MAX_BEAMS,
         clock: Callable[[], float] = time.time,
         log_interval_s: float = DEFAULT_LOG_INTERVAL,
+        node_name: str = "twinnav_twin",
     ) -> None:
         if max_linear < 0 or max_angular < 0:
             raise ValueError("velocity limits must be >= 0")
@@ -100,11 +115,18 @@ class Ros2Robot:
         self._publisher: dict[str, int] = {}  # stream -> DDS publication handle of the last sample
         self._publisher_changes = {"scan": 0, "odom": 0}
 
-        self._node = Node(self.config, self._drops)
+        self._node = Node(self.config, self._drops, name=node_name)
+        self._stack = StackInputs(self._node, self.config, self._cond)
         self._scan_reader = self._node.reader(self.config.scan, LaserScan, self.config.scan_qos)
         self._odom_reader = self._node.reader(self.config.odom, OdometryMsg, self.config.odom_qos)
-        cmd_type = TwistStamped if self.config.twist_stamped else Twist
-        self._cmd_writer = self._node.writer(self.config.cmd_vel, cmd_type, self.config.cmd_vel_qos)
+        self._cmd_writer = None
+        self._stamped: bool | None = self.config.twist_stamped
+        self._probe = None
+        if self._stamped is None:  # the robot's subscriber tells, once discovered
+            self._probe = CmdTypeProbe(self._node, self.config.cmd_vel)
+            self._node.waitset.attach(self._probe.condition)
+        else:
+            self._make_cmd_writer(self._stamped)
         self._thread = threading.Thread(
             target=self._receive_loop, name="twinnav-ros2-robot", daemon=True
         )
@@ -179,14 +201,59 @@ class Ros2Robot:
         with self._cond:
             return dict(self._publisher_changes)
 
+    @property
+    def twist_stamped(self) -> bool | None:
+        """The command type in use: TwistStamped (True), Twist (False), None until discovered."""
+        return self._stamped
+
+    @property
+    def static_frames(self):
+        """The robot's static TF tree as received on ``/tf_static`` (:class:`.tf.StaticFrames`)."""
+        return self._stack.frames
+
+    def latest_goal(self) -> Goal | None:
+        """The newest goal received on ``goal_pose``, or ``None``."""
+        with self._cond:
+            return self._stack.goal
+
+    def wait_for_goal(self, timeout_s: float, after: int = 0) -> Goal | None:
+        """Block until a goal numbered above ``after`` (``Goal.count``) arrives; else ``None``."""
+
+        def newer() -> Goal | None:
+            goal = self._stack.goal
+            return goal if goal is not None and goal.count > after else None
+
+        return self._wait(newer, timeout_s)
+
+    def latest_map(self) -> OccupancyMap | None:
+        """The newest occupancy grid received on ``/map``, or ``None``."""
+        with self._cond:
+            return self._stack.grid
+
+    def wait_for_map(self, timeout_s: float) -> OccupancyMap | None:
+        """Block until an occupancy grid has arrived on ``/map``; ``None`` on timeout."""
+        return self._wait(lambda: self._stack.grid, timeout_s)
+
+    def _wait(self, get, timeout_s: float):
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while (value := get()) is None:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0 or self._closed:
+                    return None
+                self._cond.wait(remaining)
+            return value
+
     def wait_connected(self, timeout_s: float = 5.0) -> bool:
         """Block until scan, odometry and cmd_vel each have a matched peer; ``False`` on timeout."""
 
         def matched() -> bool:
+            writer = self._cmd_writer
             return (
                 matched_publications(self._scan_reader) > 0
                 and matched_publications(self._odom_reader) > 0
-                and matched_subscriptions(self._cmd_writer) > 0
+                and writer is not None
+                and matched_subscriptions(writer) > 0
             )
 
         return wait_until(matched, timeout_s)
@@ -209,7 +276,8 @@ class Ros2Robot:
                 return
             try:
                 self._publish_command(0.0, 0.0, None)
-                self._cmd_writer.wait_for_acks(duration(seconds=CLOSE_ACK_TIMEOUT))
+                if self._cmd_writer is not None:
+                    self._cmd_writer.wait_for_acks(duration(seconds=CLOSE_ACK_TIMEOUT))
             except Exception as exc:  # closing must not fail on a dead link
                 logger.debug("final zero command failed: %r", exc)
             self._closed = True
@@ -217,7 +285,9 @@ class Ros2Robot:
             self._thread.join()
             with self._cond:
                 self._cond.notify_all()
-            del self._scan_reader, self._odom_reader, self._cmd_writer
+            if self._probe is not None:
+                self._node.waitset.detach(self._probe.condition)
+            del self._scan_reader, self._odom_reader, self._cmd_writer, self._stack, self._probe
             self._node.close()
 
     def __enter__(self) -> Ros2Robot:
@@ -228,12 +298,29 @@ class Ros2Robot:
 
     # -- Internals -----------------------------------------------------------------------------
 
+    def _make_cmd_writer(self, stamped: bool) -> None:
+        cmd_type = TwistStamped if stamped else Twist
+        writer = self._node.writer(self.config.cmd_vel, cmd_type, self.config.cmd_vel_qos)
+        self._stamped, self._cmd_writer = stamped, writer
+
+    def _discover_cmd_type(self) -> None:
+        stamped = self._probe.poll()
+        if stamped is not None and self._cmd_writer is None:
+            logger.info("cmd_vel takes %s (discovered)", "TwistStamped" if stamped else "Twist")
+            self._make_cmd_writer(stamped)
+        elif stamped is None and self._probe.seen:
+            self._drops.drop("cmd_vel/unknown_type", ", ".join(self._probe.seen))
+
     def _publish_command(self, v: float, omega: float, stamp: float | None) -> None:
-        if self.config.twist_stamped:
+        writer = self._cmd_writer
+        if writer is None:
+            self._drops.drop("cmd_vel/no_subscriber", "the robot's cmd_vel type is not known yet")
+            return
+        if self._stamped:
             msg = velocity_to_twist_stamped(v, omega, self.now() if stamp is None else stamp)
         else:
             msg = velocity_to_twist(v, omega)
-        self._cmd_writer.write(msg)
+        writer.write(msg)
 
     def _receive_loop(self) -> None:
         while not self._closed:
@@ -241,6 +328,9 @@ class Ros2Robot:
                 self._node.wait(1.0)
                 if self._closed:
                     return
+                if self._probe is not None and self._cmd_writer is None:
+                    self._discover_cmd_type()
+                self._stack.drain()  # the mounting pose first: scans may need it
                 self._node.drain(self._scan_reader, "scan", self._on_scan)
                 self._node.drain(self._odom_reader, "odom", self._on_odom)
             except Exception as exc:  # keep receiving whatever happens to one turn
@@ -273,6 +363,16 @@ class Ros2Robot:
             self._drops.drop(f"scan/{reason}", f"{len(msg.ranges)} ranges")
             return
         scan = msg_to_scan(msg)
+        frame = msg.header.frame_id.lstrip("/")
+        if frame and frame != self.config.base_frame:
+            with self._cond:
+                matrix = self._stack.frames.matrix(frame, self.config.base_frame)
+            if matrix is None:
+                self._drops.drop(
+                    "scan/unknown_frame", f"no /tf_static {self.config.base_frame} <- {frame}"
+                )
+                return
+            scan = transform_scan(scan, matrix)
         with self._cond:
             fresh = self._new_publisher("scan", msg)
             if not fresh and self._scan is not None and scan.stamp < self._scan.stamp:

@@ -30,6 +30,9 @@ HUSKY_CMD_VEL = "cmd_vel"
 HUSKY_ODOM = "platform/odom"
 HUSKY_ODOM_FILTERED = "platform/odom/filtered"
 HUSKY_SCAN = "sensors/lidar2d_0/scan"
+GOAL_TOPIC = "/goal_pose"  # rviz2's "2D Goal Pose" tool publishes here by default
+MAP_TOPIC = "/map"  # map_server / SLAM Toolbox
+TF_STATIC_TOPIC = "/tf_static"
 
 # DDS domain ids whose RTPS ports (7400 + 250 * id + ...) stay below Linux's ephemeral port range
 # (32768 and up); ROS 2 recommends 0-101 for this reason.
@@ -44,10 +47,15 @@ _IFACE_NAME = re.compile(r"^[A-Za-z0-9_.:@-]{1,64}$")
 
 @dataclass(frozen=True, slots=True)
 class QosProfile:
-    """The QoS a ROS 2 topic uses: reliability and keep-last depth (durability is volatile)."""
+    """The QoS a ROS 2 topic uses: reliability, keep-last depth, and durability.
+
+    ``latched`` is ROS's transient local: a writer keeps its last ``depth`` samples for readers
+    that join later (``/tf_static``, ``/map``, a mode), and a latched reader asks for them.
+    """
 
     reliable: bool
     depth: int  # samples kept per reader/writer
+    latched: bool = False  # transient local instead of volatile
 
     def to_dds(self, *, writer: bool = False) -> Qos:
         """The Cyclone ``Qos``; writers also pin the XCDR1 data representation ROS 2 uses."""
@@ -56,7 +64,7 @@ class QosProfile:
             if self.reliable
             else Policy.Reliability.BestEffort,
             Policy.History.KeepLast(self.depth),
-            Policy.Durability.Volatile,
+            Policy.Durability.TransientLocal if self.latched else Policy.Durability.Volatile,
         ]
         if writer:
             policies.append(Policy.DataRepresentation(use_cdrv0_representation=True))
@@ -65,6 +73,9 @@ class QosProfile:
 
 SENSOR_DATA_QOS = QosProfile(reliable=False, depth=5)  # rclpy's qos_profile_sensor_data
 DEFAULT_QOS = QosProfile(reliable=True, depth=10)  # ROS 2's default profile
+LATCHED_QOS = QosProfile(reliable=True, depth=1, latched=True)  # /map, a mode: the last one
+TF_STATIC_QOS = QosProfile(reliable=True, depth=100, latched=True)  # tf2's static broadcaster
+TF_QOS = QosProfile(reliable=True, depth=100)  # tf2's dynamic broadcaster
 
 
 def resolve_topic(namespace: str, name: str) -> str:
@@ -104,7 +115,15 @@ class Ros2Config:
     odom_topic: str = HUSKY_ODOM  # nav_msgs/Odometry
     scan_topic: str = HUSKY_SCAN  # sensor_msgs/LaserScan
     domain_id: int = 0  # ROS_DOMAIN_ID
-    twist_stamped: bool = False  # cmd_vel carries TwistStamped (newer Clearpath releases)
+    # cmd_vel carries TwistStamped (True, newer Clearpath releases) or Twist (False); None: the
+    # twin's side takes the type the robot's cmd_vel subscriber is discovered with, a robot's
+    # side (RobotServer) takes Twist
+    twist_stamped: bool | None = None
+    goal_topic: str = GOAL_TOPIC  # geometry_msgs/PoseStamped: rviz2's "2D Goal Pose"
+    map_topic: str = MAP_TOPIC  # nav_msgs/OccupancyGrid (map_server, SLAM Toolbox), latched
+    tf_static_topic: str = TF_STATIC_TOPIC  # tf2_msgs/TFMessage: where the lidar is mounted
+    base_frame: str = "base_link"  # REP 105 body frame scans are brought into
+    distro: str = "humble"  # ROS 2 distribution of the peers: the ros_discovery_info Gid size
     scan_qos: QosProfile = field(default=SENSOR_DATA_QOS)
     odom_qos: QosProfile = field(default=DEFAULT_QOS)
     cmd_vel_qos: QosProfile = field(default=DEFAULT_QOS)
@@ -112,8 +131,30 @@ class Ros2Config:
     def __post_init__(self) -> None:
         if not 0 <= self.domain_id <= 232:
             raise ValueError(f"domain_id must be in [0, 232], got {self.domain_id}")
-        for name in (self.cmd_vel_topic, self.odom_topic, self.scan_topic):
+        if self.distro not in ("humble", "jazzy"):
+            raise ValueError(f"distro must be humble or jazzy, got {self.distro!r}")
+        for name in (self.cmd_vel_topic, self.odom_topic, self.scan_topic, self.goal_topic,
+                     self.map_topic, self.tf_static_topic):  # fmt: skip
             resolve_topic(self.namespace, name)
+
+    def topic(self, name: str) -> str:
+        """Any topic ``name`` resolved under this robot's namespace (absolute names kept)."""
+        return resolve_topic(self.namespace, name)
+
+    @property
+    def goal(self) -> str:
+        """Fully qualified ROS topic of navigation goals."""
+        return resolve_topic(self.namespace, self.goal_topic)
+
+    @property
+    def map(self) -> str:
+        """Fully qualified ROS topic of the static map."""
+        return resolve_topic(self.namespace, self.map_topic)
+
+    @property
+    def tf_static(self) -> str:
+        """Fully qualified ROS topic of static transforms."""
+        return resolve_topic(self.namespace, self.tf_static_topic)
 
     @classmethod
     def husky(
@@ -121,7 +162,7 @@ class Ros2Config:
         serial: str = "0000",
         *,
         filtered_odom: bool = False,
-        twist_stamped: bool = False,
+        twist_stamped: bool | None = None,
         domain_id: int = 0,
     ) -> Ros2Config:
         """A Clearpath Husky A200 ``a200_<serial>``; ``filtered_odom`` picks the EKF's odometry."""

@@ -3,6 +3,12 @@
 ``Node`` owns a ``DomainParticipant`` and a WaitSet that wakes on new data or a guard; ``drain``
 takes samples one at a time so that an undecodable one loses only itself. ``DropLog`` counts
 dropped messages per kind and logs the first of a kind, then at most one line per interval.
+
+A ``Node`` is a ROS 2 node to ROS's tools, as rmw_cyclonedds makes one: its participant carries
+``enclave=/;`` in USER_DATA, and it publishes a ``ParticipantEntitiesInfo`` on
+``ros_discovery_info`` (no ``rt/`` prefix; reliable, transient local, keep last 1) naming the node
+(its name, the robot's namespace) with the GUIDs of its readers and writers, rewritten whenever it
+makes one. So ``ros2 node list`` and ``ros2 topic info -v`` show it.
 """
 
 from __future__ import annotations
@@ -24,11 +30,13 @@ from cyclonedds.core import (
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.internal import InvalidSample
 from cyclonedds.pub import DataWriter
+from cyclonedds.qos import Policy, Qos
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from twinnav.robots.ros2.config import QosProfile, Ros2Config, dds_topic
+from twinnav.robots.ros2.config import LATCHED_QOS, QosProfile, Ros2Config, dds_topic
+from twinnav.robots.ros2.stack_messages import discovery_types, gid_bytes
 
 logger = logging.getLogger("twinnav.robots.ros2.link")
 
@@ -44,7 +52,9 @@ MAX_IDLE_WAIT = 0.05
 CLOSE_ACK_TIMEOUT = 0.2
 # Slack [s] when comparing a caller-stepped clock with a deadline: 0.1 + 0.1 + 0.1 != 0.3.
 SCHEDULE_SLACK = 1e-6
-_NEW_DATA = SampleState.NotRead | ViewState.Any | InstanceState.Any
+NEW_DATA = SampleState.NotRead | ViewState.Any | InstanceState.Any
+DISCOVERY_TOPIC = "ros_discovery_info"  # rmw's graph topic: a DDS name, no "rt/" prefix
+ENCLAVE_USER_DATA = b"enclave=/;"  # rmw adds a remote participant to its graph only with this
 
 
 def clamp_velocity(
@@ -100,25 +110,72 @@ class DropLog:
 class Node:
     """One DomainParticipant with a wake-up WaitSet, shared by both sides of the link."""
 
-    def __init__(self, config: Ros2Config, drops: DropLog) -> None:
+    def __init__(self, config: Ros2Config, drops: DropLog, name: str = "twinnav") -> None:
         self.drops = drops
-        self.participant = DomainParticipant(config.domain_id)
+        self.name = name
+        self.namespace = config.namespace.rstrip("/") or "/"
+        self._distro = config.distro
+        self.participant = DomainParticipant(
+            config.domain_id, qos=Qos(Policy.Userdata(ENCLAVE_USER_DATA))
+        )
         self.waitset = WaitSet(self.participant)
         self.guard = GuardCondition(self.participant)
         self.waitset.attach(self.guard)
         self._conditions: list[ReadCondition] = []
+        self._topics: dict[str, Topic] = {}
+        self._reader_guids: list[bytes] = []
+        self._writer_guids: list[bytes] = []
+        self._info_lock = threading.Lock()
+        info_type = discovery_types(self._distro)[2]
+        info_topic = Topic(self.participant, DISCOVERY_TOPIC, info_type)
+        self._info_writer = DataWriter(
+            self.participant, info_topic, qos=LATCHED_QOS.to_dds(writer=True)
+        )
+        self._publish_info()
+
+    def _topic(self, ros_topic: str, data_type: type) -> Topic:
+        name = dds_topic(ros_topic)
+        if name not in self._topics:  # one Topic per name and participant
+            self._topics[name] = Topic(self.participant, name, data_type)
+        return self._topics[name]
 
     def reader(self, ros_topic: str, data_type: type, qos: QosProfile) -> DataReader:
-        topic = Topic(self.participant, dds_topic(ros_topic), data_type)
-        reader = DataReader(self.participant, topic, qos=qos.to_dds())
-        condition = ReadCondition(reader, _NEW_DATA)
+        reader = DataReader(self.participant, self._topic(ros_topic, data_type), qos=qos.to_dds())
+        condition = ReadCondition(reader, NEW_DATA)
         self.waitset.attach(condition)
         self._conditions.append(condition)
+        self._announce(self._reader_guids, reader)
         return reader
 
     def writer(self, ros_topic: str, data_type: type, qos: QosProfile) -> DataWriter:
-        topic = Topic(self.participant, dds_topic(ros_topic), data_type)
-        return DataWriter(self.participant, topic, qos=qos.to_dds(writer=True))
+        topic = self._topic(ros_topic, data_type)
+        writer = DataWriter(self.participant, topic, qos=qos.to_dds(writer=True))
+        self._announce(self._writer_guids, writer)
+        return writer
+
+    def _announce(self, guids: list[bytes], entity) -> None:
+        with self._info_lock:
+            guids.append(entity.guid.bytes)
+        self._publish_info()
+
+    def discovery_info(self):
+        """This participant's ``ParticipantEntitiesInfo``: its one node and that node's GUIDs."""
+        gid, node_info, info = discovery_types(self._distro)
+        with self._info_lock:
+            readers, writers = list(self._reader_guids), list(self._writer_guids)
+        return info(
+            gid=gid(data=gid_bytes(self.participant.guid.bytes, self._distro)),
+            node_entities_info_seq=[
+                node_info(
+                    node_namespace=self.namespace, node_name=self.name,
+                    reader_gid_seq=[gid(data=gid_bytes(g, self._distro)) for g in readers],
+                    writer_gid_seq=[gid(data=gid_bytes(g, self._distro)) for g in writers],
+                )
+            ],
+        )  # fmt: skip
+
+    def _publish_info(self) -> None:
+        self._info_writer.write(self.discovery_info())
 
     def wait(self, timeout_s: float) -> None:
         """Sleep until data arrives, the guard is set, or ``timeout_s`` [s] passes."""
@@ -149,8 +206,9 @@ class Node:
             self.waitset.detach(condition)
         self.waitset.detach(self.guard)
         self._conditions.clear()
+        self._topics.clear()
         participant = self.participant
-        del self.participant, self.waitset, self.guard
+        del self.participant, self.waitset, self.guard, self._info_writer
         participant.__del__()  # dds_delete now, recursively; Python's later __del__ is a no-op
 
 

@@ -88,6 +88,8 @@ class RobotServer:
     on_command
         Called as ``on_command(v, omega, stamp, now)`` for every accepted command (``stamp`` is
         ``None`` for an unstamped Twist), from the thread that spins the server.
+    node_name
+        The ROS node name ``ros2 node list`` shows for this robot (under its namespace).
     """
 
     def __init__(
@@ -104,6 +106,7 @@ class RobotServer:
         scan_frame: str = BASE_FRAME,
         on_command: CommandHook | None = None,
         log_interval_s: float = DEFAULT_LOG_INTERVAL,
+        node_name: str = "robot_sim",
     ) -> None:
         if body is None:
             raise ValueError("RobotServer needs a body (scan, odometry, apply_velocity)")
@@ -131,7 +134,7 @@ class RobotServer:
         self._closing = False
         self._closed = False
 
-        self._node = Node(self.config, self._drops)
+        self._node = Node(self.config, self._drops, name=node_name)
         cmd_type = TwistStamped if self.config.twist_stamped else Twist
         self._cmd_reader = self._node.reader(self.config.cmd_vel, cmd_type, self.config.cmd_vel_qos)
         self._scan_writer = self._node.writer(self.config.scan, LaserScan, self.config.scan_qos)

@@ -1,7 +1,9 @@
 """Where a command finds the robot on ROS 2: the DDS options and the Cyclone config they imply.
 
-``add_ros2_arguments`` adds ``--domain-id``, ``--namespace``, ``--twist-stamped``,
-``--loopback``/``--interface`` and ``--peer`` to a parser; ``ros2_setup(args)`` checks them (a
+``add_ros2_arguments`` adds ``--domain-id``, ``--namespace``, ``--twist-stamped``, the topic
+names (``--scan-topic``, ``--odom-topic``, ``--cmd-topic``, ``--goal-topic``,
+``--tf-static-topic``), ``--ros-distro``, ``--loopback``/``--interface`` and ``--peer`` to a
+parser; ``ros2_setup(args)`` checks them (a
 domain id outside 0..232, an interface this machine does not have, a bad namespace: one
 ``UserError`` line, before any DDS participant exists) and, for ``--loopback``/``--interface``,
 writes the Cyclone XML and points ``CYCLONEDDS_URI`` at it.
@@ -43,8 +45,8 @@ _EXIT_SIGNALS = ("SIGTERM", "SIGHUP")
 
 
 def add_ros2_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--domain-id``, ``--namespace``, ``--twist-stamped``, ``--loopback``/``--interface``,
-    ``--peer``: where the robot is on ROS 2."""
+    """``--domain-id``, ``--namespace``, ``--twist-stamped``, the topic names, ``--ros-distro``,
+    ``--loopback``/``--interface``, ``--peer``: where the robot is on ROS 2."""
     g = parser.add_argument_group("ROS 2 / DDS")
     g.add_argument(
         "--domain-id", type=int, default=None,
@@ -56,7 +58,17 @@ def add_ros2_arguments(parser: argparse.ArgumentParser) -> None:
     )  # fmt: skip
     g.add_argument(
         "--twist-stamped", action="store_true",
-        help="cmd_vel carries geometry_msgs/TwistStamped (newer Clearpath releases), not Twist",
+        help="cmd_vel carries geometry_msgs/TwistStamped (newer Clearpath releases), not Twist; "
+        "without it the twin takes the type the robot's cmd_vel subscriber has",
+    )  # fmt: skip
+    for option, _field, default, what in _TOPIC_OPTIONS:
+        g.add_argument(option, default=None, metavar="TOPIC",
+                       help=f"the {what} topic, under the namespace unless it starts with / "
+                            f"(default {default})")  # fmt: skip
+    g.add_argument(
+        "--ros-distro", choices=["humble", "jazzy"], default="humble",
+        help="ROS 2 distribution of the other nodes: the ros_discovery_info layout that makes "
+        "`ros2 node list` show this process (default humble)",
     )  # fmt: skip
     where = g.add_mutually_exclusive_group()
     where.add_argument(
@@ -71,6 +83,16 @@ def add_ros2_arguments(parser: argparse.ArgumentParser) -> None:
         "--peer", action="append", default=[], metavar="ADDR",
         help="unicast discovery peer (the other machine's address); repeatable; with --interface",
     )  # fmt: skip
+
+
+# option, Ros2Config field, default shown in --help, what the topic carries
+_TOPIC_OPTIONS = (
+    ("--scan-topic", "scan_topic", "sensors/lidar2d_0/scan", "sensor_msgs/LaserScan"),
+    ("--odom-topic", "odom_topic", "platform/odom", "nav_msgs/Odometry"),
+    ("--cmd-topic", "cmd_vel_topic", "cmd_vel", "velocity command"),
+    ("--goal-topic", "goal_topic", "/goal_pose", "geometry_msgs/PoseStamped goal"),
+    ("--tf-static-topic", "tf_static_topic", "/tf_static", "static TF (lidar mount)"),
+)
 
 
 def network_interfaces() -> list[str]:
@@ -121,10 +143,20 @@ def config_from_args(args: argparse.Namespace) -> Ros2Config:
         check_domain_id(domain_id, "ROS_DOMAIN_ID")
     check_domain_id(domain_id)
     namespace = getattr(args, "namespace", None) or config.HUSKY_NAMESPACE
+    topics = {}
+    for option, field, _default, _what in _TOPIC_OPTIONS:
+        value = getattr(args, option[2:].replace("-", "_"), None)
+        if value is not None:
+            try:
+                config.resolve_topic(namespace, value)
+            except ValueError as exc:
+                raise UserError(f"{option} {value!r}: {exc}") from None
+            topics[field] = value
     try:
         return config.Ros2Config(
             namespace=namespace, domain_id=domain_id,
-            twist_stamped=bool(getattr(args, "twist_stamped", False)),
+            twist_stamped=True if getattr(args, "twist_stamped", False) else None,
+            distro=getattr(args, "ros_distro", None) or "humble", **topics,
         )  # fmt: skip
     except ValueError as exc:
         raise UserError(f"--namespace {namespace!r}: {exc}") from None
