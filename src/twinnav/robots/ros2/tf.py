@@ -76,7 +76,7 @@ class StaticFrames:
 def transform_scan(scan: Scan, matrix: np.ndarray) -> Scan:
     """``scan`` taken in a sensor frame -> the same returns about the base frame's origin.
 
-    ``matrix`` is base <- sensor (4x4). Angles come out sorted in [-pi, pi); ``range_max`` grows
+    ``matrix`` is base <- sensor (4x4). Angles come out sorted in (-pi, pi]; ``range_max`` grows
     by the mount's horizontal offset so that no real return reads as "beyond range".
     """
     angles = np.asarray(scan.angles, dtype=np.float64)
