@@ -138,3 +138,21 @@ def test_markers_mode_path_and_tf_decode_as_ros2_messages(room, dds_uri):
     assert (shift.x, shift.y) == pytest.approx((x0, y0), abs=0.05)
     q = map_odom[-1].transform.rotation
     assert np.isclose(q.x**2 + q.y**2 + q.z**2 + q.w**2, 1.0)
+
+
+def test_the_shipped_rviz_config_shows_the_live_topics_in_the_map_frame():
+    import yaml
+
+    from twinnav.experiments.live import RVIZ_CONFIG, TOPICS
+    from twinnav.robots.ros2.config import GOAL_TOPIC, HUSKY_NAMESPACE, HUSKY_SCAN
+
+    manager = yaml.safe_load(RVIZ_CONFIG.read_text())["Visualization Manager"]
+    assert manager["Global Options"]["Fixed Frame"] == "map"
+    topics = {d["Topic"]["Value"]: d for d in manager["Displays"] if "Topic" in d}
+    for name in ("twin/markers", "twin/path"):
+        assert name in TOPICS
+        shown = topics[f"{HUSKY_NAMESPACE}/{name}"]
+        assert shown["Topic"]["Durability Policy"] == "Transient Local"  # they are latched
+    assert topics[f"{HUSKY_NAMESPACE}/{HUSKY_SCAN}"]["Topic"]["Reliability Policy"] == "Best Effort"
+    goal_tool = [t for t in manager["Tools"] if t["Class"].endswith("SetGoal")]
+    assert goal_tool[0]["Topic"]["Value"] == GOAL_TOPIC

@@ -20,6 +20,7 @@ late subscriber (transient local, depth 1); subscribe with durability transient 
 
 from __future__ import annotations
 
+import pathlib
 import threading
 from collections.abc import Sequence
 
@@ -52,6 +53,8 @@ from twinnav.runlog.schemas import (
 )
 
 MAP_FRAME = "map"  # REP 105
+# rviz2 -d RVIZ_CONFIG: these topics under /a200_0000, the map, the scan and the goal tool
+RVIZ_CONFIG = pathlib.Path(__file__).resolve().parent.parent / "robots" / "ros2" / "twinnav.rviz"
 MARKER_LINE_STRIP = 4  # visualization_msgs/Marker.LINE_STRIP
 MARKER_SPHERE = 2  # visualization_msgs/Marker.SPHERE
 WALL_COLOR = ColorRGBA(r=0.2, g=0.2, b=0.9, a=1.0)

@@ -83,12 +83,13 @@ class Ros2Session(contextlib.ExitStack):
             self.say(f"ROS 2 operator: Twist on {self.human.topics['teleop']}, hand back with "
                      f"std_msgs/Empty on {self.human.topics['hand_back']}")  # fmt: skip
         if args.robot == "ros2" or getattr(args, "publish", False):
-            from twinnav.experiments.live import LiveTopics
+            from twinnav.experiments.live import RVIZ_CONFIG, LiveTopics
 
             self.live = LiveTopics(self.config, offset=self.world.offset,
                                    odom_tf=args.robot != "ros2")  # fmt: skip
             self.callback(self.live.close)
-            self.say("live topics: " + ", ".join(self.live.topics.values()) + ", /tf")
+            self.say("live topics: " + ", ".join(self.live.topics.values()) + ", /tf "
+                     f"(rviz2 -d {RVIZ_CONFIG})")  # fmt: skip
         return self
 
     @property
