@@ -204,9 +204,13 @@ def twin(args) -> int:
     from twinnav.sim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
-    pre = load_pretrained(args.model)
     if not _wants_ros2(args):
+        from twinnav.experiments.ros2_mission import file_world
+
+        sc = file_world(args, sc)  # a bad map or goal fails here, before the model loads
+        pre = load_pretrained(args.model)
         return _twin_mission(args, sc, pre, _operator(args, sc), None)
+    pre = load_pretrained(args.model)
     from twinnav.experiments.ros2_mission import Ros2Session
     from twinnav.robots.ros2.setup import ros2_setup
 

@@ -43,12 +43,26 @@ def parse_pose(text: str, option: str, n: int) -> tuple[float, ...]:
 
 
 def wants_ros2(args) -> bool:
-    """Whether the command's options need DDS at all."""
+    """Whether the command's options need DDS at all (a map file with ``--goal X,Y`` does not)."""
+    map_, goal = getattr(args, "map", None), getattr(args, "goal", None)
     return (
         args.robot == "ros2" or getattr(args, "publish", False)
-        or getattr(args, "operator", None) == "ros2" or getattr(args, "map", None) == "ros"
-        or getattr(args, "goal", None) == "ros"
+        or getattr(args, "operator", None) == "ros2" or map_ == "ros" or goal == "ros"
+        or bool(map_ and not goal)  # with a map the goal comes from goal_pose by default
     )  # fmt: skip
+
+
+def file_world(args, scenario: Scenario) -> Scenario:
+    """The mission's scenario without DDS: ``--map FILE`` with ``--goal X,Y``, else ``scenario``."""
+    if not getattr(args, "map", None):
+        return scenario
+    start = parse_pose(args.start, "--start", 3) if args.start else (0.0, 0.0, 0.0)
+    goal = parse_pose(args.goal, "--goal", 2)[:2]
+    world = world_from_map(load_map(args.map), start, goal, max_steps=scenario.max_steps)
+    sc = world.scenario
+    if not (0.0 < sc.goal[0] < sc.width and 0.0 < sc.goal[1] < sc.height):
+        raise UserError(f"--goal {args.goal}: outside the map's known area")
+    return sc
 
 
 class Ros2Session(contextlib.ExitStack):
@@ -65,9 +79,11 @@ class Ros2Session(contextlib.ExitStack):
 
     def open(self) -> Ros2Session:
         args = self.args
+        if args.map and args.map != "ros":  # a bad file fails before anything waits on DDS
+            self.world = self._map_world()
         if args.robot == "ros2":
             self.link = self._connect()
-        if args.map:
+        if args.map == "ros":
             self.world = self._map_world()
         goal = args.goal or ("ros" if args.map else None)
         if goal == "ros":

@@ -125,6 +125,7 @@ class Ros2Robot:
         if self._stamped is None:  # the robot's subscriber tells, once discovered
             self._probe = CmdTypeProbe(self._node, self.config.cmd_vel)
             self._node.waitset.attach(self._probe.condition)
+            self._probe_attached = True
         else:
             self._make_cmd_writer(self._stamped)
         self._thread = threading.Thread(
@@ -285,7 +286,7 @@ class Ros2Robot:
             self._thread.join()
             with self._cond:
                 self._cond.notify_all()
-            if self._probe is not None:
+            if self._probe is not None and self._probe_attached:
                 self._node.waitset.detach(self._probe.condition)
             del self._scan_reader, self._odom_reader, self._cmd_writer, self._stack, self._probe
             self._node.close()
@@ -308,6 +309,9 @@ class Ros2Robot:
         if stamped is not None and self._cmd_writer is None:
             logger.info("cmd_vel takes %s (discovered)", "TwistStamped" if stamped else "Twist")
             self._make_cmd_writer(stamped)
+            # no more reading discovery: its unread samples would keep waking the loop
+            self._node.waitset.detach(self._probe.condition)
+            self._probe_attached = False
         elif stamped is None and self._probe.seen:
             self._drops.drop("cmd_vel/unknown_type", ", ".join(self._probe.seen))
 
