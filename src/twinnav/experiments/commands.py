@@ -248,12 +248,14 @@ def _twin_mission(args, sc, pre, human, ros) -> int:
     def on_runtime(rt):
         if live is not None:
             live.attach(rt)
+        if args.robot != "ros2" and (live is not None or args.dashboard):
+            from twinnav.dashboard import pace
+
+            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
         if not args.dashboard:
             return None
-        from twinnav.dashboard import Dashboard, pace
+        from twinnav.dashboard import Dashboard
 
-        if args.robot != "ros2":
-            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
         dash = Dashboard(rt, host=args.host, port=args.port, token=getattr(args, "token", None),
                          require_token=not getattr(args, "no_token", False))  # fmt: skip
         dash.start()

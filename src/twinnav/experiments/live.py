@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import pathlib
 import threading
+import time
 from collections.abc import Sequence
 
 from twinnav.robots.frames import ArenaFrame, compose
@@ -76,11 +77,11 @@ class LiveTopics:
         *,
         offset: tuple[float, float] = (0.0, 0.0),
         odom_tf: bool = False,
-        clock=None,
+        clock=time.time,
     ) -> None:
         """``offset`` [m]: the arena's origin in the map frame; ``odom_tf``: also publish
-        ``odom -> base_link`` (a robot without its own TF); ``clock``: stamps, default the
-        runtime's robot clock."""
+        ``odom -> base_link`` (a robot without its own TF); ``clock``: stamps [s], the wall
+        clock as a ROS 2 robot's (a simulated robot's own clock starts at 0)."""
         self.config = config
         self.offset = (float(offset[0]), float(offset[1]))
         self.odom_tf = odom_tf
@@ -161,7 +162,7 @@ class LiveTopics:
     # -- messages --------------------------------------------------------------------------------
 
     def _now(self, rt) -> float:
-        return float(self._clock() if self._clock is not None else rt.robot.now())
+        return float(self._clock())
 
     def _header(self, stamp: float) -> Header:
         return Header(stamp=stamp_to_time(stamp), frame_id=MAP_FRAME)
