@@ -306,10 +306,10 @@ def test_link_in_process(config, twist_stamped):
     config = dataclasses.replace(config, twist_stamped=twist_stamped)
     body = Body()
     with RobotServer(config, body, scan_rate_hz=50, odom_rate_hz=50) as server:
-        server.start()
         with Ros2Robot(config, max_linear=0.5, max_angular=0.8) as robot:
             assert isinstance(robot, Robot)
-            assert robot.link_age() == math.inf
+            assert robot.link_age() == math.inf  # nothing published yet
+            server.start()
             assert robot.wait_connected(TIMEOUT)
             scan = robot.wait_for_scan(TIMEOUT)
             np.testing.assert_allclose(scan.angles, body.angles, atol=1e-6)

@@ -22,6 +22,7 @@ from cyclonedds.builtin import (  # noqa: E402
     BuiltinTopicDcpsPublication,
 )
 from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.qos import Policy  # noqa: E402
 from ros2_wire import Child, RawReader, wait_for  # noqa: E402
 
 from twinnav.robots.base import Scan  # noqa: E402
@@ -146,8 +147,9 @@ def test_cmd_vel_type_and_ros_discovery_info_of_robot_sim(dds_uri):
     entry = mine[-1]
     gid = bytes(entry.gid.data)
     assert len(gid) == 24 and gid[16:] == bytes(8)
-    keys = {p.key.bytes for p in parts.take(N=256) if hasattr(p, "key")}
-    assert gid[:16] in keys
+    qos = {p.key.bytes: p.qos for p in parts.take(N=256) if hasattr(p, "key")}
+    assert gid[:16] in qos  # a participant rmw adds to its graph: USER_DATA names the enclave
+    assert qos[gid[:16]][Policy.Userdata].data == b"enclave=/;"
     scan_topic = f"rt{ns}/sensors/lidar2d_0/scan"
     scan_writers = {
         p.key.bytes for p in pubs.take(N=256) if getattr(p, "topic_name", "") == scan_topic
