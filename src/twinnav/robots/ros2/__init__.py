@@ -6,7 +6,11 @@
   Cyclone XML (loopback-only by default) that ``CYCLONEDDS_URI`` must name before the first
   participant is created.
 - ``messages``: the ROS 2 message structs and their conversions; ``bench``: a latency benchmark.
-- ``setup``: the CLI's DDS options and their checks; ``node``: what both sides share.
+- ``setup``: the CLI's DDS options and their checks; ``node``: what both sides share (and the
+  ``ros_discovery_info`` that makes each participant a node ``ros2 node list`` shows).
+- ``stack``: what the twin takes from the robot's own stack (``/tf_static``, ``goal_pose``,
+  ``/map``, the discovered ``cmd_vel`` type); ``tf``: static frames and scans brought into
+  ``base_link``; ``stack_messages``: those message types.
 """
 
 import importlib
