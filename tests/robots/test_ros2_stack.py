@@ -157,3 +157,30 @@ def test_cmd_vel_type_and_ros_discovery_info_of_robot_sim(dds_uri):
     node = entry.node_entities_info_seq[0]
     assert scan_writers and scan_writers <= {bytes(g.data)[:16] for g in node.writer_gid_seq}
     assert len(node.reader_gid_seq) >= 1  # cmd_vel
+
+
+@pytest.mark.parametrize("distro", ["humble", "jazzy"])
+def test_participant_entities_info_bytes_equal_rosbags(distro):
+    from rosbags.typesys import Stores, get_typestore
+
+    from twinnav.robots.ros2.stack_messages import GID_SIZE, gid_bytes
+
+    store = get_typestore(Stores.ROS2_HUMBLE if distro == "humble" else Stores.ROS2_JAZZY)
+    gid_t, node_t, info_t = discovery_types(distro)
+    guids = [bytes(range(k, k + 16)) for k in (0, 16, 32)]
+    ours = info_t(gid=gid_t(data=gid_bytes(guids[0], distro)), node_entities_info_seq=[
+        node_t(node_namespace="/a200_0000", node_name="twinnav_twin",
+               reader_gid_seq=[gid_t(data=gid_bytes(guids[1], distro))],
+               writer_gid_seq=[gid_t(data=gid_bytes(guids[2], distro))])])  # fmt: skip
+    Gid = store.types["rmw_dds_common/msg/Gid"]
+    Node = store.types["rmw_dds_common/msg/NodeEntitiesInfo"]
+    Info = store.types["rmw_dds_common/msg/ParticipantEntitiesInfo"]
+
+    def gid(g):
+        return Gid(data=np.frombuffer(g + bytes(GID_SIZE[distro] - 16), np.uint8))
+
+    theirs = Info(gid=gid(guids[0]), node_entities_info_seq=[
+        Node(node_namespace="/a200_0000", node_name="twinnav_twin",
+             reader_gid_seq=[gid(guids[1])], writer_gid_seq=[gid(guids[2])])])  # fmt: skip
+    typename = "rmw_dds_common/msg/ParticipantEntitiesInfo"
+    assert ours.serialize() == bytes(store.serialize_cdr(theirs, typename))
