@@ -85,8 +85,10 @@ def test_the_twin_takes_map_and_goal_from_ros_and_drives_to_the_goal(dds_uri, tm
         sim.kill()
     out = twin.text()
     assert "map /map: arena 6.20 x 4.20 m" in out  # the grid became the twin's walls
-    world = world_from_map(load_map(room), START, GOAL)
     rep = json.loads(report.read_text())
     assert rep["outcome"] == "success", out
-    assert rep["scenario"] == world.scenario.name == "map"  # named after /map
+    assert rep["scenario"] == "map"  # the world came from the /map topic, not the file
+    # the goal taken is rviz2's, in the arena frame of that map
+    world = world_from_map(load_map(room), START, GOAL)
+    assert world.scenario.name == "room" and f"goal ({GOAL[0]:.2f}, {GOAL[1]:.2f}) in map" in out
     assert math.isfinite(rep["travel_time_s"]) and rep["travel_time_s"] < 20.0
