@@ -92,3 +92,26 @@ def test_the_twin_takes_map_and_goal_from_ros_and_drives_to_the_goal(dds_uri, tm
     world = world_from_map(load_map(room), START, GOAL)
     assert world.scenario.name == "room" and f"goal ({GOAL[0]:.2f}, {GOAL[1]:.2f}) in map" in out
     assert math.isfinite(rep["travel_time_s"]) and rep["travel_time_s"] < 20.0
+
+
+def test_pose_options_and_when_dds_is_needed():
+    from argparse import Namespace
+
+    from twinnav.errors import UserError
+    from twinnav.experiments.ros2_mission import parse_pose, wants_ros2
+
+    assert parse_pose("1.5,-2", "--start", 3) == (1.5, -2.0, 0.0)
+    assert parse_pose("1,2,0.5", "--start", 3) == (1.0, 2.0, 0.5)
+    for bad in ("1", "a,b", "1,2,3,4", "nan,1"):
+        with pytest.raises(UserError, match="--goal"):
+            parse_pose(bad, "--goal", 2)
+
+    def args(**kw):
+        base = dict(robot="sim", publish=False, operator="scripted", map=None, goal=None)
+        return Namespace(**{**base, **kw})
+
+    assert not wants_ros2(args())
+    assert not wants_ros2(args(map="room.yaml", goal="1,2"))  # a file and a goal: no DDS
+    assert wants_ros2(args(map="room.yaml"))  # the goal then comes from goal_pose
+    assert wants_ros2(args(robot="ros2")) and wants_ros2(args(publish=True))
+    assert wants_ros2(args(operator="ros2")) and wants_ros2(args(goal="ros"))

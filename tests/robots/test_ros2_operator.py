@@ -101,3 +101,16 @@ def test_a_twist_on_twin_teleop_steers_the_virtual_robot_during_a_retraining(dds
     finally:
         child.kill()
         human.close()
+
+
+@pytest.mark.parametrize("command", ["twin", "eval", "demo", "reproduce"])
+def test_one_operator_option_across_commands_with_teleop_as_its_alias(command):
+    from twinnav.cli import build_parser
+
+    parser = build_parser()
+    extra = ["--out", "x"] if command == "reproduce" else []
+    assert parser.parse_args([command, *extra]).operator == "scripted"  # the default
+    for option in ("--operator", "--teleop"):
+        assert parser.parse_args([command, *extra, option, "scripted"]).operator == "scripted"
+    if command == "twin":
+        assert parser.parse_args(["twin", "--teleop", "ros2"]).operator == "ros2"
