@@ -111,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
         "an animated GIF and a summary.",
     )
     s.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    s.add_argument("--force", action="store_true", help="overwrite a report already in --out")
     s.add_argument("--scenario", default="test-static", help=_scenario_help())
     s.add_argument(
         "--teleop",
@@ -204,6 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="wall-time budget of one retraining (default 60 s)",
     )
+    from twinnav.robots.robot_sim import add_ros2_arguments
+
+    add_ros2_arguments(s)  # where the robot is, with --robot ros2
     s.set_defaults(func=cmd_eval)
 
     s = sub.add_parser(
@@ -253,6 +257,7 @@ def build_parser() -> argparse.ArgumentParser:
         "seeds; write DIR/README.md (Table III with 95 %% intervals, figures) and results.json.",
     )
     s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--force", action="store_true", help="overwrite a report already in --out")
     s.add_argument("--quick", action="store_true", help="1 seed, short retraining (~10 min)")
     s.add_argument("--seeds", type=int, default=None, help="seeds per scenario (default 3)")
     g = s.add_mutually_exclusive_group()

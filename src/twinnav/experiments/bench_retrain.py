@@ -30,6 +30,13 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import torch
+
+from twinnav.envs.core import NavCore
+from twinnav.experiments.commands import make_operator
+from twinnav.experiments.missions import MissionHooks, load_pretrained, run_mission
+from twinnav.twin.retrain import Retrainer, RetrainSettings
+from twinnav.twin.safety import SafetySettings, collision_threshold
 
 SCENARIOS = ("test-close", "test-u-trap", "test-gap", "test-dense", "test-slalom")
 
@@ -45,8 +52,6 @@ def capture_halt(scenario, pre, seed: int, reality: str = "default"):
     time of the halt), ``reason``, ``clearance_m`` (the twin robot's clearance there) and ``state``
     = (agent, sampler, replay, priority) as they were.
     """
-    from twinnav.experiments.missions import run_mission
-
     found: dict = {}
 
     def on_runtime(rt):
@@ -73,7 +78,8 @@ def capture_halt(scenario, pre, seed: int, reality: str = "default"):
         return None
 
     try:
-        run_mission(scenario, "td3dt", pre, reality=reality, seed=seed, on_runtime=on_runtime)
+        hooks = MissionHooks(on_runtime=on_runtime)
+        run_mission(scenario, "td3dt", pre, reality=reality, seed=seed, hooks=hooks)
     except _Captured:
         return found
     return None
@@ -81,15 +87,10 @@ def capture_halt(scenario, pre, seed: int, reality: str = "default"):
 
 def retrain_from(halt: dict, method: str, seed: int, settings=None):
     """Retrain a fresh copy of a captured halt as ``method`` (td3dt or hitl); the result."""
-    from twinnav.envs.core import NavCore
-    from twinnav.experiments.commands import _human
-    from twinnav.twin.retrain import Retrainer
-    from twinnav.twin.safety import SafetySettings
-
     agent, sampler, replay, priority = copy.deepcopy(halt["state"])
     source = NavCore(halt["scenario"], 1, halt["nav"])
     source.restore(0, halt["snapshot"])
-    human = _human(method, "scripted", halt["scenario"], seed)
+    human = make_operator(method, "scripted", halt["scenario"], seed)
     # validation keeps the safety check's margin, as in a mission
     safety = SafetySettings()
     retrainer = Retrainer(
@@ -114,12 +115,6 @@ def run(
     repeats: int = 3,
     settings=None,
 ):
-    import torch
-
-    from twinnav.experiments.missions import load_pretrained
-    from twinnav.twin.retrain import RetrainSettings
-    from twinnav.twin.safety import SafetySettings, collision_threshold
-
     torch.set_num_threads(1)  # as in a mission: the control loop shares the machine
     settings = settings or RetrainSettings()
     safety = SafetySettings()

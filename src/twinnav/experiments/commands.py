@@ -1,18 +1,44 @@
-"""The bodies of ``twinnav train``, ``eval``, ``twin`` and ``export`` (cli.py parses)."""
+"""The bodies of ``twinnav train``, ``eval``, ``twin`` and ``export`` (cli.py parses).
+
+Every output path is checked before the work starts; every user error is a ``TwinnavError``
+(one line from the CLI, exit 2).
+"""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import sys
 from pathlib import Path
 
+from twinnav.agent.checkpoint import load_checkpoint, save_policy
+from twinnav.agent.config import ConfigError, TD3Config
+from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
+from twinnav.agent.train import Trainer, TrainSettings
 from twinnav.errors import UserError
+from twinnav.experiments.evaluate import run_episodes, summarize
+from twinnav.experiments.missions import (
+    MissionHooks,
+    load_pretrained,
+    run_mission,
+    summarize_missions,
+)
+from twinnav.experiments.outputs import check_output_file
+from twinnav.experiments.recording import MissionRecorder
+from twinnav.human.operators import KeyboardHuman, ScriptedHuman
+from twinnav.io import write_json
+from twinnav.robots.reality import load_profile
+from twinnav.robots.robot_sim import ros2_setup
+from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.twin.modes import Mode
+from twinnav.twin.retrain import RetrainSettings
+from twinnav.twin.runtime import TwinSettings
+
+DEFAULT_EVAL_SCENARIOS = ["test-static", "test-close", "test-dense", "test-dynamic"]
 
 
 def _td3_config(args, base=None):
-    from twinnav.agent.config import ConfigError, TD3Config
-
     cfg = base or TD3Config()
     if getattr(args, "config", None):
         path = Path(args.config)
@@ -40,16 +66,10 @@ def _td3_config(args, base=None):
 
 
 def train(args) -> int:
-    from twinnav.agent.checkpoint import load_checkpoint, save_policy
-    from twinnav.agent.train import Trainer, TrainSettings
-    from twinnav.sim.scenario import load_scenario
-
     load_scenario(args.scenario)  # a bad scenario fails here, with its message
     out = Path(args.out)
     cfg = None
     if getattr(args, "recipe", "paper") == "shipped":
-        from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
-
         cfg = shipped_td3_config()
         base = SHIPPED_SETTINGS
     else:
@@ -103,50 +123,20 @@ def train(args) -> int:
 
 
 def evaluate(args) -> int:
-    from twinnav.experiments.evaluate import run_episodes, summarize
-    from twinnav.experiments.missions import load_pretrained, run_mission, summarize_missions
-    from twinnav.sim.scenario import load_scenario
-
-    scenarios = args.scenario or ["test-static", "test-close", "test-dense", "test-dynamic"]
+    scenarios = args.scenario or DEFAULT_EVAL_SCENARIOS
     for sc in scenarios:
         load_scenario(sc)
+    check_output_file(args.json, "--json")
+    check_output_file(getattr(args, "log", None), "--log")
+    if args.reality is not None:
+        load_profile(args.reality)  # a bad profile fails here, before the model loads
     pre = load_pretrained(args.model)
     if args.method == "td3" and args.reality is None and args.robot == "sim":
         res = summarize(run_episodes(pre.agent.act, scenarios, args.episodes, args.seed, pre.nav))
         report = {"method": "td3", "world": "simulation", **res}
     else:
-        reports = []
-        runlog = None
-        if getattr(args, "log", None):
-            from twinnav.runlog import RunLog
-
-            runlog = RunLog(args.log)
-        for sc in scenarios:
-            for k in range(args.episodes):
-                recorder = None
-                if runlog is not None:
-                    from twinnav.experiments.recording import MissionRecorder
-
-                    recorder = MissionRecorder(load_scenario(sc), runlog=runlog)
-                    runlog.event({"mission": sc, "method": args.method, "seed": args.seed + k}, 0.0)
-                human = _human(
-                    args.method, getattr(args, "operator", "scripted"), sc, args.seed + k
-                )
-                rep = run_mission(
-                    sc,
-                    args.method,
-                    pre,
-                    settings=_settings(args),
-                    reality=args.reality or "default",
-                    seed=args.seed + k,
-                    robot=args.robot,
-                    human=human,
-                    on_cycle=recorder.on_cycle if recorder is not None else None,
-                )
-                print(rep.summary(), file=sys.stderr)
-                reports.append(rep)
-        if runlog is not None:
-            runlog.close()
+        with _robot_setup(args) as ros2_config:
+            reports = _eval_missions(args, pre, scenarios, ros2_config)
         report = {
             "method": args.method,
             "world": f"{args.robot}, reality {args.reality or 'default'}",
@@ -156,10 +146,64 @@ def evaluate(args) -> int:
     report["model"] = pre.source
     print(_table(report))
     if args.json:
-        from twinnav.io import write_json
-
         write_json(args.json, report)
     return 0
+
+
+def _eval_missions(args, pre, scenarios, ros2_config) -> list:
+    """``args.episodes`` missions of every scenario; each summary on stderr as it ends."""
+    runlog = _open_runlog(args.log) if getattr(args, "log", None) else None
+    reports = []
+    try:
+        for sc in scenarios:
+            for k in range(args.episodes):
+                seed = args.seed + k
+                hooks = MissionHooks()
+                if runlog is not None:
+                    hooks.on_cycle = MissionRecorder(load_scenario(sc), runlog=runlog).on_cycle
+                    runlog.event({"mission": sc, "method": args.method, "seed": seed}, 0.0)
+                human = make_operator(args.method, getattr(args, "operator", "scripted"), sc, seed)
+                rep = run_mission(
+                    sc,
+                    args.method,
+                    pre,
+                    settings=_settings(args),
+                    reality=args.reality or "default",
+                    seed=seed,
+                    robot=args.robot,
+                    human=human,
+                    hooks=hooks,
+                    ros2_config=ros2_config,
+                )
+                print(rep.summary(), file=sys.stderr)
+                reports.append(rep)
+    finally:
+        if runlog is not None:
+            runlog.close()
+    return reports
+
+
+def _open_runlog(path):
+    from twinnav.runlog import RunLog  # the mcap extra
+
+    return RunLog(path)
+
+
+@contextlib.contextmanager
+def _robot_setup(args):
+    """The ROS 2 config (DDS set up as the options say) for ``--robot ros2``, else ``None``."""
+    if args.robot != "ros2":
+        yield None
+        return
+    try:
+        with ros2_setup(args) as (config, note):
+            print(
+                f"ROS 2: namespace {config.namespace}, domain {config.domain_id}, {note}",
+                file=sys.stderr,
+            )
+            yield config
+    except ValueError as e:  # a bad namespace, domain id or --peer without --interface
+        raise UserError(f"ROS 2 options: {e}") from None
 
 
 def _table(report: dict) -> str:
@@ -177,73 +221,80 @@ def _table(report: dict) -> str:
 
 
 def _settings(args):
-    from twinnav.twin.retrain import RetrainSettings
-    from twinnav.twin.runtime import TwinSettings
-
     seconds = getattr(args, "retrain_seconds", None)
     return TwinSettings(retrain=RetrainSettings(max_seconds=seconds)) if seconds else None
 
 
-def _human(method: str, teleop: str, scenario, seed: int):
+def make_operator(method: str, teleop: str, scenario: str | Scenario, seed: int):
+    """The operator of a ``hitl`` mission (``teleop``: scripted or keyboard); ``None`` otherwise."""
     if method != "hitl":
         return None
-    from twinnav.human.operators import KeyboardHuman, ScriptedHuman
-    from twinnav.sim.scenario import load_scenario
-
-    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if teleop == "keyboard":
         return KeyboardHuman()
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     return ScriptedHuman(sc.width, sc.height, seed=seed)
 
 
 # -- twin ---------------------------------------------------------------------------------------
 
 
-def twin(args) -> int:
-    from twinnav.experiments.missions import load_pretrained, run_mission
-    from twinnav.experiments.recording import MissionRecorder
-    from twinnav.sim.scenario import load_scenario
+def _is_stale(reason: str) -> bool:
+    return reason.startswith(("stale ", "no scan", "no odometry"))
 
+
+def say_stale_data(rt, out=None) -> None:
+    """Print on the terminal when the twin halts on stale robot data and when data flows again."""
+    halted = {"stale": False}
+
+    def on_transition(t) -> None:
+        stale = t.target == Mode.HALTED and _is_stale(t.reason)
+        if stale:
+            print(
+                f"twin: {t.reason} at t={t.time:.1f} s: robot held at zero velocity, "
+                "waiting for its data",
+                file=out or sys.stderr,
+                flush=True,
+            )
+        elif halted["stale"]:
+            print(
+                f"twin: robot data again at t={t.time:.1f} s ({t.reason})",
+                file=out or sys.stderr,
+            )
+        halted["stale"] = stale
+
+    rt.modes.subscribe(on_transition)
+
+
+def twin(args) -> int:
     sc = load_scenario(args.scenario)
+    for option in ("json", "gif", "log"):
+        check_output_file(getattr(args, option, None), f"--{option}")
+    load_profile(args.reality)
     pre = load_pretrained(args.model)
     if args.teleop == "web" and args.method == "hitl":
-        from twinnav.dashboard import WebHuman
+        from twinnav.dashboard import WebHuman  # the dashboard extra
 
         human = WebHuman()
         args.dashboard = True  # the web operator needs the page
     else:
-        human = _human(args.method, args.teleop, sc, args.seed)
+        human = make_operator(args.method, args.teleop, sc, args.seed)
     recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
-    on_runtime = None
-    if args.dashboard:
-        from twinnav.dashboard import Dashboard, pace
-
-        def on_runtime(rt):
-            if args.robot != "ros2":
-                pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
-            dash = Dashboard(rt, host=args.host, port=args.port)
-            dash.start()
-            return dash.stop
-
-    kwargs = dict(
-        settings=_settings(args),
-        reality=args.reality,
-        seed=args.seed,
-        robot=args.robot,
-        human=human,
-        on_cycle=recorder.on_cycle,
-        measure_forgetting=args.method != "td3",
-        on_runtime=on_runtime,
-    )
+    hooks = MissionHooks(on_cycle=recorder.on_cycle, on_runtime=_twin_watchers(args))
     try:
-        if args.robot == "ros2":
-            from twinnav.robots.robot_sim import ros2_setup
-
-            with ros2_setup(args) as (config, note):
-                print(f"ROS 2: namespace {config.namespace}, domain {config.domain_id}, {note}")
-                rep = run_mission(sc, args.method, pre, ros2_config=config, **kwargs)
-        else:
-            rep = run_mission(sc, args.method, pre, **kwargs)
+        with _robot_setup(args) as ros2_config:
+            rep = run_mission(
+                sc,
+                args.method,
+                pre,
+                settings=_settings(args),
+                reality=args.reality,
+                seed=args.seed,
+                robot=args.robot,
+                human=human,
+                measure_forgetting=args.method != "td3",
+                hooks=hooks,
+                ros2_config=ros2_config,
+            )
     finally:
         if hasattr(human, "close"):
             human.close()
@@ -252,19 +303,35 @@ def twin(args) -> int:
     if args.gif:
         print(f"wrote {args.gif}")
     if args.json:
-        from twinnav.io import write_json
-
         write_json(args.json, rep.to_dict())
     return 0
+
+
+def _twin_watchers(args):
+    """``on_runtime`` of the twin command: stale-data notices, and the dashboard if asked for."""
+
+    def on_runtime(rt):
+        say_stale_data(rt)
+        if not args.dashboard:
+            return None
+        from twinnav.dashboard import Dashboard, pace  # the dashboard extra
+
+        if args.robot != "ros2":
+            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
+        dash = Dashboard(rt, host=args.host, port=args.port)
+        dash.start()
+        return dash.stop
+
+    return on_runtime
 
 
 # -- export -------------------------------------------------------------------------------------
 
 
 def export(args) -> int:
-    from twinnav.agent.export import export_onnx
-    from twinnav.experiments.missions import load_pretrained
+    from twinnav.agent.export import export_onnx  # the onnx extra
 
+    check_output_file(args.onnx, "--onnx")
     pre = load_pretrained(args.model)
     export_onnx(pre.agent, args.onnx, pre.nav.obs_dim)
     print(f"wrote {args.onnx} (input 'obs' [batch, {pre.nav.obs_dim}], output 'action' [batch, 2])")

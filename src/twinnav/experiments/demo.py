@@ -14,6 +14,23 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from twinnav.experiments.commands import make_operator
+from twinnav.experiments.missions import (
+    MissionHooks,
+    load_pretrained,
+    rehearsal_buffers,
+    run_mission,
+)
+from twinnav.experiments.outputs import check_report_folder
+from twinnav.experiments.recording import MissionRecorder
+from twinnav.io import write_json, write_text
+from twinnav.robots.reality import load_profile
+from twinnav.sim.scenario import load_scenario
+from twinnav.twin.retrain import RetrainSettings
+from twinnav.twin.runtime import TwinSettings
+
+REPORT_FILES = ("summary.json", "summary.md", "twin.gif")  # what a demo folder holds
+
 
 def run(
     out: str | Path = "out/demo",
@@ -23,27 +40,28 @@ def run(
     seed: int = 0,
     model=None,
     retrain_seconds: float = 45.0,
+    force: bool = False,
+    retrain: RetrainSettings | None = None,
 ) -> dict:
-    from twinnav.experiments.commands import _human
-    from twinnav.experiments.missions import load_pretrained, rehearsal_buffers, run_mission
-    from twinnav.experiments.recording import MissionRecorder
-    from twinnav.io import write_json, write_text
-    from twinnav.sim.scenario import load_scenario
+    """The demo mission into ``out``; a folder that holds a demo already needs ``force``.
 
-    out = Path(out)
+    ``retrain`` replaces the retraining settings (``retrain_seconds`` then does not apply).
+    """
+    out = check_report_folder(out, REPORT_FILES, force)
+    sc = load_scenario(scenario)
+    load_profile(reality)  # a bad profile fails before the rehearsal is collected
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
 
     def say(msg):
         print(f"[{time.perf_counter() - t0:5.1f} s] {msg}", flush=True)
 
-    sc = load_scenario(scenario)
     say(f"scenario {sc.name}: {' '.join(sc.description.split())}")
     pre = load_pretrained(model)
     say(f"model {pre.source}")
     say("collecting a rehearsal buffer of the pre-trained policy for retraining ...")
     buffers = rehearsal_buffers(pre.agent, pre.nav, seed=seed)
-    human = _human("hitl", teleop, sc, seed)
+    human = make_operator("hitl", teleop, sc, seed)
     if teleop == "keyboard":
         say("you are the operator: when retraining starts, steer the virtual robot with the keys")
     recorder = MissionRecorder(sc, gif=str(out / "twin.gif"))
@@ -63,10 +81,7 @@ def run(
             )
 
     try:
-        from twinnav.twin.retrain import RetrainSettings
-        from twinnav.twin.runtime import TwinSettings
-
-        settings = TwinSettings(retrain=RetrainSettings(max_seconds=retrain_seconds))
+        settings = TwinSettings(retrain=retrain or RetrainSettings(max_seconds=retrain_seconds))
         rep = run_mission(
             sc,
             "hitl",
@@ -75,10 +90,9 @@ def run(
             seed=seed,
             human=human,
             buffers=buffers,
-            on_cycle=on_cycle,
             measure_forgetting=True,
             settings=settings,
-            on_retrain=on_retrain,
+            hooks=MissionHooks(on_cycle=on_cycle, on_retrain=on_retrain),
         )
     finally:
         if hasattr(human, "close"):
@@ -115,5 +129,6 @@ def main(args) -> int:
         seed=args.seed,
         model=args.model,
         retrain_seconds=args.retrain_seconds,
+        force=getattr(args, "force", False),
     )
     return 0

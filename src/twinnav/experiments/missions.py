@@ -1,122 +1,68 @@
-"""Twin missions on a simulated physical robot: what ``twinnav twin`` and ``twinnav eval`` run.
+"""Twin missions on a physical robot: what ``twinnav twin`` and ``twinnav eval`` run.
 
-Every mission starts from the same pre-trained model (retraining changes a copy). Retraining
-needs the pre-training buffers; the shipped model carries no buffers (1e6 transitions would be
-hundreds of MB), so when none are given a *rehearsal* set is collected first: episodes of the
-training scenario driven by the pre-trained policy with exploration noise, into both buffers.
+Every mission starts from the same pre-trained model (retraining changes a copy). A mission is
+three steps: the buffers it retrains from (``rehearsal.mission_buffers``), the physical robot
+(``physical.open_robot``) and the twin runtime driving it; the ``MissionReport`` holds what
+happened, with the forgetting measure when asked for.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 
-from twinnav.agent.buffers import MixedSampler, PrioritizedBuffer, ReplayBuffer
 from twinnav.envs.config import NavConfig
-from twinnav.envs.vector import LidarNavVectorEnv
+from twinnav.experiments.evaluate import run_episodes, summarize
+from twinnav.experiments.physical import ROS2_CONNECT_TIMEOUT_S, open_robot
+from twinnav.experiments.pretrained import (
+    DEFAULT_MODEL,
+    ActorOnly,
+    Pretrained,
+    can_retrain,
+    load_pretrained,
+)
+from twinnav.experiments.rehearsal import (
+    DEMO_CAPACITY,
+    REHEARSAL_STEPS,
+    mission_buffers,
+    rehearsal_buffers,
+)
 from twinnav.sim.scenario import Scenario, load_scenario
 from twinnav.twin.runtime import MissionResult, TwinRuntime, TwinSettings
 
-DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "td3-husky"
-REHEARSAL_STEPS = 20_000  # transitions of the training scenario collected for retraining
-DEMO_CAPACITY = 5_000  # protected demonstration slots in the priority buffer
+__all__ = [  # the loaders and buffers live in pretrained.py and rehearsal.py; kept importable
+    "DEFAULT_MODEL",
+    "DEMO_CAPACITY",
+    "REHEARSAL_STEPS",
+    "ActorOnly",
+    "MissionHooks",
+    "MissionReport",
+    "Pretrained",
+    "load_pretrained",
+    "regression_success",
+    "rehearsal_buffers",
+    "run_mission",
+    "summarize_missions",
+]
+
+SUCCESS, COLLISION = "success", "collision"  # mission outcomes counted in the reports
 
 
 @dataclass
-class Pretrained:
-    agent: object
-    nav: NavConfig
-    meta: dict
-    source: str
-    buffers: tuple | None = None  # (sampler, replay, priority) when the model came with them
+class MissionHooks:
+    """What a caller watches: each control cycle, each retraining status, the runtime itself.
 
-
-def load_pretrained(model: str | Path | None = None) -> Pretrained:
-    """The shipped model (default), a training run folder or checkpoint, or a policy file.
-
-    A policy file (``policy.safetensors``) holds the actor alone: enough for ``td3``; retraining
-    (``td3dt``, ``hitl``) needs the critics too, so give it a run folder or checkpoint.
+    ``on_runtime(rt)`` runs before the mission and may return a function called after it.
     """
-    from twinnav.agent.checkpoint import load_checkpoint, load_policy
 
-    path = Path(model) if model else DEFAULT_MODEL
-    if path.is_file():
-        pol = load_policy(path)
-        nav = NavConfig.from_dict(pol.meta.get("nav", {}))
-        return Pretrained(_ActorOnly(pol), nav, pol.meta, str(path))
-    ck = load_checkpoint(path)
-    nav = NavConfig.from_dict(ck.meta.get("nav", {}))
-    buffers = None
-    if ck.arrays:
-        cfg = ck.config
-        replay = ReplayBuffer(cfg.replay_size, nav.obs_dim, 2)
-        priority = PrioritizedBuffer(cfg.priority_size, nav.obs_dim, 2, alpha=cfg.priority_alpha)
-        replay.load_state_dict({k[7:]: v for k, v in ck.arrays.items() if k.startswith("replay/")})
-        priority.load_state_dict(
-            {k[9:]: v for k, v in ck.arrays.items() if k.startswith("priority/")}
-        )
-        buffers = (MixedSampler(replay, priority, cfg.priority_fraction), replay, priority)
-    return Pretrained(ck.agent, nav, ck.meta, str(path), buffers)
-
-
-class _ActorOnly:
-    """A shipped actor behind the agent's ``act``; it cannot learn (no critics)."""
-
-    def __init__(self, policy):
-        self.policy = policy
-        self.config = policy.config
-
-    def act(self, obs, noise_sigma: float = 0.0, rng=None):
-        out = self.policy.act(obs)
-        if noise_sigma > 0:
-            out = np.clip(
-                out + (rng or np.random.default_rng()).normal(0, noise_sigma, out.shape), -1, 1
-            ).astype(np.float32)
-        return out
-
-    def update(self, batch):
-        from twinnav.errors import UserError
-
-        raise UserError(
-            f"{self.policy.path}: a policy file has no critics and cannot retrain; "
-            "give a training run folder or checkpoint with --model"
-        )
-
-
-def rehearsal_buffers(
-    agent,
-    nav: NavConfig,
-    steps: int = REHEARSAL_STEPS,
-    seed: int = 0,
-    scenario: str = "train",
-    envs: int = 32,
-):
-    """Fresh (sampler, replay, priority) filled with the policy's own noisy training episodes."""
-    cfg = agent.config
-    cap = max(steps * 4, 50_000)
-    replay = ReplayBuffer(cap, nav.obs_dim, 2)
-    priority = PrioritizedBuffer(
-        cap + DEMO_CAPACITY, nav.obs_dim, 2, alpha=cfg.priority_alpha, demo_capacity=DEMO_CAPACITY
-    )
-    vec = LidarNavVectorEnv(envs, scenario, nav)
-    obs, _ = vec.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    for _ in range(max(1, steps // envs)):
-        a = agent.act(obs, noise_sigma=0.3, rng=rng)
-        nxt, r, term, trunc, info = vec.step(a)
-        real = nxt.copy()
-        done = term | trunc
-        if done.any():
-            real[done] = info["final_obs"][done]
-        tr = (obs, a, r.astype(np.float32), real, term.astype(np.float32))
-        replay.add(*tr)
-        priority.add(*tr)
-        obs = nxt
-    return MixedSampler(replay, priority, cfg.priority_fraction), replay, priority
+    on_cycle: Callable | None = None  # (runtime, verdict) after every cycle
+    on_retrain: Callable | None = None  # (status dict) during retraining
+    on_runtime: Callable | None = None  # (runtime) -> stop function or None
 
 
 @dataclass
@@ -139,17 +85,17 @@ class MissionReport:
     max_pose_error_m: float = float("nan")  # [m] the pose driven on vs the truth (sim robots)
 
     def summary(self) -> str:
+        pose = (
+            f", pose error up to {self.max_pose_error_m:.2f} m"
+            if math.isfinite(self.max_pose_error_m)
+            else ""
+        )
         lines = [
             f"{self.scenario} / {self.method} / reality {self.reality} / seed {self.seed}: "
-            f"{self.outcome.upper()}",
+            f"{str(self.outcome).upper()}",
             f"  travel time {self.travel_time_s:.1f} s, mission time {self.mission_time_s:.1f} s "
             f"({self.steps} control steps), min clearance {self.min_clearance_m:.2f} m, "
-            f"physical collisions {self.physical_collisions}"
-            + (
-                f", pose error up to {self.max_pose_error_m:.2f} m"
-                if math.isfinite(self.max_pose_error_m)
-                else ""
-            ),
+            f"physical collisions {self.physical_collisions}" + pose,
         ]
         for k, r in enumerate(self.retrainings):
             lines.append(
@@ -166,6 +112,7 @@ class MissionReport:
     def to_dict(self) -> dict:
         d = asdict(self)
         d.pop("trajectory")
+        d["outcome"] = str(self.outcome)
         d["transitions"] = [
             {"time_s": t.time, "from": str(t.source), "to": str(t.target), "reason": t.reason}
             for t in self.transitions
@@ -175,8 +122,6 @@ class MissionReport:
 
 def regression_success(agent, nav: NavConfig, episodes: int = 10, seed: int = 900_000) -> float:
     """Success on a fixed set of training episodes: the forgetting measure."""
-    from twinnav.experiments.evaluate import run_episodes, summarize
-
     return summarize(run_episodes(agent.act, ["train"], episodes, seed, nav))["success_rate"]
 
 
@@ -185,131 +130,129 @@ def run_mission(
     method: str,
     pre: Pretrained,
     *,
-    reality: str = "default",
+    reality="default",
     seed: int = 0,
     robot: str = "sim",
     human=None,
     settings: TwinSettings | None = None,
     buffers=None,
     measure_forgetting: bool = False,
-    on_cycle=None,
-    on_retrain=None,
-    on_runtime=None,
+    hooks: MissionHooks | None = None,
     ros2_config=None,
+    connect_timeout_s: float = ROS2_CONNECT_TIMEOUT_S,
 ) -> MissionReport:
-    """One mission of ``method`` (td3, td3dt, hitl) with a fresh copy of the pre-trained model."""
-    from twinnav.robots.simulated import SimulatedRobot
+    """One mission of ``method`` (td3, td3dt, hitl) with a fresh copy of the pre-trained model.
 
+    ``robot`` is sim, irsim or ros2 (``ros2_config`` says where; ``None``: the defaults);
+    ``buffers`` default to the model's own or a rehearsal; ``measure_forgetting`` runs the
+    regression set before and after a retraining.
+    """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    if method != "td3" and isinstance(pre.agent, _ActorOnly):
+    if method != "td3" and not can_retrain(pre):
         pre.agent.update(None)  # raises the clear message: retraining needs the critics
     agent = copy.deepcopy(pre.agent)
-    st = settings or TwinSettings()
-    st = TwinSettings(**{**st.__dict__, "method": method, "max_steps": sc.max_steps})
-    if method != "td3" and buffers is None:
-        if pre.buffers:  # a copy: retraining writes to them, and every mission starts the same
-            buffers = copy.deepcopy(pre.buffers)
-        else:
-            buffers = rehearsal_buffers(agent, pre.nav, seed=seed)
-    if robot == "sim":
-        phys = SimulatedRobot(sc, reality, seed=seed, config=pre.nav)
-    elif robot == "irsim":
-        from twinnav.robots.irsim_robot import IrsimRobot
-
-        phys = IrsimRobot(sc, reality, seed=seed, config=pre.nav)
-    elif robot == "ros2":
-        from twinnav.robots.frames import ArenaFrame
-        from twinnav.robots.ros2.link import Ros2Robot
-
-        link = Ros2Robot(ros2_config)
-        if not link.wait_connected(10.0):
-            link.close()
-            from twinnav.errors import UserError
-
-            raise UserError(
-                f"no robot on ROS 2 (namespace {ros2_config.namespace}, domain "
-                f"{ros2_config.domain_id}) within 10 s"
-            )
-        phys = ArenaFrame(link, sc.robot)  # the robot's odom starts at the scenario's start
-        st = TwinSettings(**{**st.__dict__, "realtime": True})
-    else:
-        raise ValueError(f"unknown robot backend {robot!r}")
-    before = regression_success(agent, pre.nav) if measure_forgetting and method != "td3" else None
-    goal = getattr(phys, "goal", sc.goal) if robot != "ros2" else sc.goal  # episode's goal
-    rt = TwinRuntime(
-        phys,
-        sc.width,
-        sc.height,
-        goal,
-        agent,
-        st,
-        nav=pre.nav,
-        buffers=buffers,
-        human=human,
-        on_cycle=on_cycle,
+    buffers = mission_buffers(pre, agent, method, seed, buffers)
+    hooks = hooks or MissionHooks()
+    forgetting = measure_forgetting and method != "td3"
+    before = regression_success(agent, pre.nav) if forgetting else None
+    with open_robot(
+        robot,
+        sc,
+        reality=reality,
         seed=seed,
-    )
-    rt.on_retrain_status = on_retrain
+        nav=pre.nav,
+        ros2_config=ros2_config,
+        connect_timeout_s=connect_timeout_s,
+    ) as phys:
+        st = settings or TwinSettings()
+        changes = {"method": method, "max_steps": sc.max_steps}
+        if phys.realtime:
+            changes["realtime"] = True
+        st = TwinSettings(**{**st.__dict__, **changes})
+        rt = TwinRuntime(
+            phys.robot,
+            sc.width,
+            sc.height,
+            phys.goal,
+            agent,
+            st,
+            nav=pre.nav,
+            buffers=buffers,
+            human=human,
+            on_cycle=hooks.on_cycle,
+            seed=seed,
+        )
+        rt.on_retrain_status = hooks.on_retrain
+        res = _run(rt, hooks.on_runtime)
+    measured = []
+    if before is not None and res.retrainings:
+        measured.append({"before": before, "after": regression_success(agent, pre.nav)})
+    return _report(sc, method, reality, seed, res, measured)
+
+
+def _run(rt: TwinRuntime, on_runtime) -> MissionResult:
     stop = on_runtime(rt) if on_runtime is not None else None
     try:
-        res: MissionResult = rt.run()
+        return rt.run()
     finally:
         if stop is not None:
             stop()
-        if robot == "ros2":
-            phys.robot.close()
-    forgetting = []
-    if before is not None and res.retrainings:
-        forgetting.append({"before": before, "after": regression_success(agent, pre.nav)})
-    min_clear = res.min_clearance_m if math.isfinite(res.min_clearance_m) else float("nan")
+
+
+def _report(sc: Scenario, method, reality, seed, res: MissionResult, forgetting) -> MissionReport:
     return MissionReport(
-        sc.name,
-        method,
-        reality if isinstance(reality, str) else "custom",
-        seed,
-        res.outcome,
-        res.travel_time_s,
-        res.mission_time_s,
-        res.steps,
-        res.retrainings,
-        min_clear,
-        res.physical_collisions,
-        res.human_steps,
-        forgetting,
-        res.trajectory,
-        res.transitions,
-        res.max_pose_error_m,
+        scenario=sc.name,
+        method=method,
+        reality=reality if isinstance(reality, str) else "custom",
+        seed=seed,
+        outcome=res.outcome,
+        travel_time_s=res.travel_time_s,
+        mission_time_s=res.mission_time_s,
+        steps=res.steps,
+        retrainings=res.retrainings,
+        min_clearance_m=res.min_clearance_m if math.isfinite(res.min_clearance_m) else math.nan,
+        physical_collisions=res.physical_collisions,
+        human_steps=res.human_steps,
+        forgetting=forgetting,
+        trajectory=res.trajectory,
+        transitions=res.transitions,
+        max_pose_error_m=res.max_pose_error_m,
     )
 
 
 def summarize_missions(reports: list[MissionReport]) -> dict:
     """The eval JSON block for missions: rates, times, retraining figures."""
-
-    def block(rs):
-        n = len(rs)
-        succ = [r for r in rs if r.outcome == "success"]
-        retr = [x for r in rs for x in r.retrainings]
-        return {
-            "episodes": n,
-            "success_rate": len(succ) / n if n else 0.0,
-            "collision_rate": sum(r.outcome == "collision" for r in rs) / n if n else 0.0,
-            "timeout_rate": sum(r.outcome not in ("success", "collision") for r in rs) / n
-            if n
-            else 0.0,
-            "mean_travel_time_s": float(np.mean([r.travel_time_s for r in succ])) if succ else None,
-            "mean_mission_time_s": float(np.mean([r.mission_time_s for r in succ]))
-            if succ
-            else None,
-            "retrainings": len(retr),
-            "mean_retrain_time_s": float(np.mean([x["seconds"] for x in retr])) if retr else None,
-            "physical_collisions": sum(r.physical_collisions for r in rs),
-            "min_clearance_m": float(np.nanmin([r.min_clearance_m for r in rs])) if rs else None,
-            "human_steps": sum(r.human_steps for r in rs),
-            "human_steps_per_retraining": [x["human_steps"] for x in retr],
-            "outcomes": {o: sum(r.outcome == o for r in rs) for o in {r.outcome for r in rs}},
-        }
-
-    out = block(reports)
+    out = _block(reports)
     names = list(dict.fromkeys(r.scenario for r in reports))
-    out["per_scenario"] = {n: block([r for r in reports if r.scenario == n]) for n in names}
+    out["per_scenario"] = {n: _block([r for r in reports if r.scenario == n]) for n in names}
     return out
+
+
+def _block(rs: list[MissionReport]) -> dict:
+    n = len(rs)
+    counts = Counter(str(r.outcome) for r in rs)  # the outcome's string, plain or enum
+
+    def rate(c: int) -> float:
+        return c / n if n else 0.0
+
+    succ = [r for r in rs if r.outcome == SUCCESS]
+    retr = [x for r in rs for x in r.retrainings]
+    return {
+        "episodes": n,
+        "success_rate": rate(counts[SUCCESS]),
+        "collision_rate": rate(counts[COLLISION]),
+        "timeout_rate": rate(n - counts[SUCCESS] - counts[COLLISION]),
+        "mean_travel_time_s": _mean([r.travel_time_s for r in succ]),
+        "mean_mission_time_s": _mean([r.mission_time_s for r in succ]),
+        "retrainings": len(retr),
+        "mean_retrain_time_s": _mean([x["seconds"] for x in retr]),
+        "physical_collisions": sum(r.physical_collisions for r in rs),
+        "min_clearance_m": float(np.nanmin([r.min_clearance_m for r in rs])) if rs else None,
+        "human_steps": sum(r.human_steps for r in rs),
+        "human_steps_per_retraining": [x["human_steps"] for x in retr],
+        "outcomes": dict(counts),
+    }
+
+
+def _mean(values: list) -> float | None:
+    return float(np.mean(values)) if values else None

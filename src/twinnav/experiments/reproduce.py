@@ -18,7 +18,24 @@ from pathlib import Path
 
 import numpy as np
 
+from twinnav.agent.config import TD3Config
+from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
+from twinnav.agent.train import Trainer
+from twinnav.experiments.commands import make_operator
+from twinnav.experiments.missions import (
+    DEFAULT_MODEL,
+    load_pretrained,
+    rehearsal_buffers,
+    run_mission,
+)
+from twinnav.experiments.outputs import check_report_folder
 from twinnav.experiments.stats import mean_ci, wilson
+from twinnav.io import atomic_write, write_json, write_text
+from twinnav.robots.reality import load_profile
+from twinnav.sim.render import Frame, draw, save_png
+from twinnav.sim.scenario import Box, Circle, load_scenario
+from twinnav.twin.retrain import RetrainSettings
+from twinnav.twin.runtime import TwinSettings
 
 METHODS = ("td3", "td3dt", "hitl")
 LABELS = {"td3": "TD3", "td3dt": "TD3DT", "hitl": "Proposed (human-assisted twin)"}
@@ -29,6 +46,7 @@ PAPER = {
     "td3": {"success": 65, "collision": 25, "timeout": 10, "travel_s": 17},
     "td3dt": {"success": 70, "collision": 20, "timeout": 10, "travel_s": 14},
 }
+REPORT_FILES = ("README.md", "results.json")  # what a reproduce folder holds
 
 _WORKER: dict = {}
 
@@ -36,25 +54,18 @@ _WORKER: dict = {}
 def _init_worker(model, retrain_seconds):
     import torch
 
-    from twinnav.experiments.missions import load_pretrained
-
     torch.set_num_threads(1)
     _WORKER.update(pre=load_pretrained(model), retrain_seconds=retrain_seconds)
 
 
 def _job(args):
-    from twinnav.experiments.commands import _human
-    from twinnav.experiments.missions import rehearsal_buffers, run_mission
-    from twinnav.twin.retrain import RetrainSettings
-    from twinnav.twin.runtime import TwinSettings
-
     scenario, method, seed, reality = args
     pre = _WORKER["pre"]
     buffers = None
     if method != "td3":
         buffers = pre.buffers or rehearsal_buffers(pre.agent, pre.nav, seed=seed)
     st = TwinSettings(retrain=RetrainSettings(max_seconds=_WORKER["retrain_seconds"]))
-    human = _human(method, "scripted", scenario, seed)
+    human = make_operator(method, "scripted", scenario, seed)
     rep = run_mission(
         scenario, method, pre, reality=reality, seed=seed, human=human, settings=st, buffers=buffers
     )
@@ -73,8 +84,10 @@ def run(
     retrain_seconds: float | None = None,
     scenarios=SCENARIOS,
     log=print,
+    force: bool = False,
 ) -> dict:
-    out = Path(out)
+    """All missions into ``out``; a folder that holds a report already needs ``force``."""
+    out = check_inputs(out, model, reality, scenarios, force)
     out.mkdir(parents=True, exist_ok=True)
     seeds = seeds or (1 if quick else 3)
     retrain_seconds = retrain_seconds or (20.0 if quick else 60.0)
@@ -109,12 +122,20 @@ def run(
     results["missions"] = missions
     figures = _figures(out, missions, scenarios, model)
     results["figures"] = figures
-    from twinnav.io import write_json, write_text
-
     write_json(out / "results.json", results)
     write_text(out / "README.md", _readme(results, figures))
     log(f"wrote {out / 'README.md'} and {out / 'results.json'} in {results['wall_s']:.0f} s")
     return results
+
+
+def check_inputs(out, model, reality, scenarios, force: bool) -> Path:
+    """Everything a worker would fail on, checked here first: one line, not a broken pool."""
+    out = check_report_folder(out, REPORT_FILES, force)
+    load_profile(reality)
+    for sc in scenarios:
+        load_scenario(sc)
+    load_pretrained(model)
+    return out
 
 
 def _method_stats(ms: list[dict]) -> dict:
@@ -237,10 +258,6 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from twinnav.io import atomic_write
-    from twinnav.sim.render import Frame, draw, save_png
-    from twinnav.sim.scenario import load_scenario
-
     figs = {}
     # 1. training rewards: pre-training (shipped model's curve) and the retraining episodes
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
@@ -289,8 +306,6 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
     colours = {"td3": (200, 60, 40), "td3dt": (230, 140, 0), "hitl": (40, 150, 40)}
     for sc_name in scenarios:
         sc = load_scenario(sc_name)
-        from twinnav.sim.scenario import Box, Circle
-
         paths = []
         for m in METHODS:
             d = next(
@@ -340,8 +355,6 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
 
 
 def _pretraining_curve(model):
-    from twinnav.experiments.missions import DEFAULT_MODEL
-
     base = Path(model) if model else DEFAULT_MODEL
     for p in (base / "metrics.csv", base.parent / "metrics.csv"):
         if p.is_file():
@@ -356,16 +369,21 @@ def _pretraining_curve(model):
 
 def main(args) -> int:
     model = args.model
+    force = getattr(args, "force", False)
     if args.train:
-        from twinnav.agent.config import TD3Config
-        from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
-        from twinnav.agent.train import Trainer
-
+        check_report_folder(args.out, REPORT_FILES, force)  # before the pre-training, not after
         run_dir = Path(args.out) / "pretraining"
         settings = dataclasses.replace(SHIPPED_SETTINGS, max_minutes=3.0 if args.quick else 20.0)
         cfg: TD3Config = shipped_td3_config()
         print(f"pre-training for up to {settings.max_minutes:g} min into {run_dir}")
         Trainer(run_dir, settings, cfg).run()
         model = str(run_dir)
-    run(args.out, quick=args.quick, seeds=args.seeds, model=model, reality=args.reality)
+    run(
+        args.out,
+        quick=args.quick,
+        seeds=args.seeds,
+        model=model,
+        reality=args.reality,
+        force=force,
+    )
     return 0
