@@ -112,11 +112,19 @@ def test_twin_command_writes_a_gif(tiny_model, tmp_path, capsys):
     assert "retraining 1" in text and "test-close / hitl" in text
 
 
-def test_demo_end_to_end(tiny_model, tmp_path):
+def test_demo_end_to_end_over_an_earlier_demo_with_force(tiny_model, tmp_path):
     from twinnav.experiments.demo import run
+    from twinnav.twin.retrain import RetrainSettings
 
     out = tmp_path / "demo"
-    summary = run(out=out, scenario="test-close", model=str(tiny_model), retrain_seconds=4)
+    out.mkdir()
+    (out / "summary.json").write_text("{}")  # an earlier demo: --force overwrites it
+    # bounded by episodes, not by the wall clock: the operator steers however loaded the machine
+    retrain = RetrainSettings(max_episodes=4, max_seconds=300, worlds=2, episode_steps=30)
+    summary = run(
+        out=out, scenario="test-close", model=str(tiny_model), retrain=retrain, force=True
+    )
+    assert json.loads((out / "summary.json").read_text())["method"] == "hitl"
     assert (out / "twin.gif").stat().st_size > 0 and (out / "summary.md").exists()
     assert summary["method"] == "hitl" and summary["retrainings"]
     modes = [t["to"] for t in summary["transitions"]]
