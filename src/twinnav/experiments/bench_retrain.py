@@ -35,6 +35,7 @@ import torch
 from twinnav.envs.core import NavCore
 from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import MissionHooks, load_pretrained, run_mission
+from twinnav.io import write_json
 from twinnav.twin.retrain import Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetySettings, collision_threshold
 
@@ -234,7 +235,5 @@ def _n(x):
 def main(args) -> int:
     out = run(seeds=1 if args.quick else 3, repeats=1 if args.quick else 3)
     if args.json:
-        from twinnav.io import write_json
-
         write_json(args.json, out)
     return 0

@@ -7,15 +7,16 @@ Cyclone configuration, a domain id of its own. See :mod:`twinnav.robots.ros2.ben
 
 from __future__ import annotations
 
+import importlib.util
+
+from twinnav.errors import UserError
+from twinnav.io import write_json
+
 
 def main(args) -> int:
-    import importlib.util
-
     if importlib.util.find_spec("cyclonedds") is None:
-        from twinnav.errors import UserError
-
         raise UserError("bench ros2 needs Cyclone DDS: pip install 'twinnav[ros2]'")
-    from twinnav.robots.ros2.bench import bench_latency
+    from twinnav.robots.ros2.bench import bench_latency  # the ros2 extra
 
     out = bench_latency(n=100 if args.quick else 300, beams=360, rate_hz=10)
     print(
@@ -23,7 +24,5 @@ def main(args) -> int:
         f"{out['latency_p50_ms']:.2f} ms, p99 {out['latency_p99_ms']:.2f} ms (target p99 10 ms)"
     )
     if args.json:
-        from twinnav.io import write_json
-
         write_json(args.json, out)
     return 0

@@ -14,17 +14,19 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import torch
+
+from twinnav.agent.buffers import MixedSampler, PrioritizedBuffer, ReplayBuffer
+from twinnav.agent.config import TD3Config
+from twinnav.agent.td3 import TD3
+from twinnav.envs.lidar_nav import LidarNavEnv
+from twinnav.errors import UserError
+from twinnav.io import write_json
 
 FILL = 5_000
 
 
 def _ours(critic: str, steps: int, threads: int) -> float:
-    import torch
-
-    from twinnav.agent.buffers import MixedSampler, PrioritizedBuffer, ReplayBuffer
-    from twinnav.agent.config import TD3Config
-    from twinnav.agent.td3 import TD3
-
     torch.set_num_threads(threads)
     rng = np.random.default_rng(0)
     cfg = TD3Config(critic=critic, replay_size=FILL, priority_size=FILL)
@@ -54,11 +56,8 @@ def _ours(critic: str, steps: int, threads: int) -> float:
 
 
 def _sb3(steps: int, threads: int) -> float:
-    import torch
-    from stable_baselines3 import TD3 as SB3TD3
+    from stable_baselines3 import TD3 as SB3TD3  # the bench extra
     from stable_baselines3.common.noise import NormalActionNoise
-
-    from twinnav.envs.lidar_nav import LidarNavEnv
 
     torch.set_num_threads(threads)
     env = LidarNavEnv("train")
@@ -93,8 +92,6 @@ def run(steps: int = 300, threads: int = 1, log=print) -> dict:
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
-        from twinnav.errors import UserError
-
         raise UserError("bench td3 needs stable-baselines3: pip install 'twinnav[bench]'") from None
     sb3 = _sb3(steps, threads)
     concat = _ours("concat", steps, threads)
@@ -118,7 +115,5 @@ def run(steps: int = 300, threads: int = 1, log=print) -> dict:
 def main(args) -> int:
     out = run(steps=100 if args.quick else 300)
     if args.json:
-        from twinnav.io import write_json
-
         write_json(args.json, out)
     return 0

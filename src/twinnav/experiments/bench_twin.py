@@ -11,15 +11,16 @@ import time
 
 import numpy as np
 
+from twinnav.experiments.pretrained import load_pretrained
+from twinnav.io import write_json
+from twinnav.robots.simulated import SimulatedRobot
+from twinnav.sim.scenario import load_scenario
+from twinnav.twin.runtime import TwinRuntime, TwinSettings
+
 CYCLES = 600
 
 
 def run(cycles: int = CYCLES, model: str | None = None, log=print) -> dict:
-    from twinnav.experiments.missions import load_pretrained
-    from twinnav.robots.simulated import SimulatedRobot
-    from twinnav.sim.scenario import load_scenario
-    from twinnav.twin.runtime import TwinRuntime, TwinSettings
-
     pre = load_pretrained(model)
     sc = load_scenario("test-dense")
     times = []
@@ -68,7 +69,5 @@ def run(cycles: int = CYCLES, model: str | None = None, log=print) -> dict:
 def main(args) -> int:
     out = run(cycles=200 if args.quick else CYCLES)
     if args.json:
-        from twinnav.io import write_json
-
         write_json(args.json, out)
     return 0

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from twinnav.envs.config import NavConfig
 from twinnav.errors import UserError
+from twinnav.robots.frames import ArenaFrame
 from twinnav.robots.simulated import SimulatedRobot
 from twinnav.sim.scenario import Scenario
 
@@ -62,7 +63,6 @@ def open_robot(
 @contextlib.contextmanager
 def _ros2_robot(scenario: Scenario, config, timeout_s: float):
     try:  # the ros2 extra (cyclonedds)
-        from twinnav.robots.frames import ArenaFrame
         from twinnav.robots.ros2.config import Ros2Config
         from twinnav.robots.ros2.link import Ros2Robot
     except ImportError as e:
