@@ -100,3 +100,17 @@ def test_a_report_folder_that_is_a_file_is_one_line(tiny_model, tmp_path, capsys
     f.write_text("x")
     rc = main(["demo", "--out", str(f), "--model", str(tiny_model)])
     assert rc == 2 and "is a file" in one_line_error(capsys)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["sim", "--steps", "5", "--png"],
+        ["sim", "--steps", "5", "--gif"],
+        ["bench", "twin", "--json"],
+    ],
+)
+def test_sim_and_bench_output_paths_are_checked_first(tmp_path, capsys, argv):
+    rc = main(argv + [str(tmp_path)])
+    line = one_line_error(capsys)
+    assert rc == 2 and argv[-1] in line and "is a folder" in line

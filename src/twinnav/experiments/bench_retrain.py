@@ -35,6 +35,7 @@ import torch
 from twinnav.envs.core import NavCore
 from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import MissionHooks, load_pretrained, run_mission
+from twinnav.experiments.outputs import check_output_file
 from twinnav.io import write_json
 from twinnav.twin.retrain import Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetySettings, collision_threshold
@@ -233,6 +234,7 @@ def _n(x):
 
 
 def main(args) -> int:
+    check_output_file(args.json, "--json")  # before the measurement, not after it
     out = run(seeds=1 if args.quick else 3, repeats=1 if args.quick else 3)
     if args.json:
         write_json(args.json, out)

@@ -10,10 +10,12 @@ from __future__ import annotations
 import importlib.util
 
 from twinnav.errors import UserError
+from twinnav.experiments.outputs import check_output_file
 from twinnav.io import write_json
 
 
 def main(args) -> int:
+    check_output_file(args.json, "--json")  # before the measurement, not after it
     if importlib.util.find_spec("cyclonedds") is None:
         raise UserError("bench ros2 needs Cyclone DDS: pip install 'twinnav[ros2]'")
     from twinnav.robots.ros2.bench import bench_latency  # the ros2 extra

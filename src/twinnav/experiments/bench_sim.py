@@ -18,6 +18,8 @@ import subprocess
 import sys
 import time
 
+from twinnav.experiments.outputs import check_output_file
+
 BATCH_SIZES = (1, 16, 256)
 
 
@@ -156,6 +158,7 @@ def _cores() -> int:
 
 
 def main(args) -> int:
+    check_output_file(args.json, "--json")  # before the measurement, not after it
     import importlib.util
 
     if importlib.util.find_spec("irsim") is None:  # importing it would print backend noise

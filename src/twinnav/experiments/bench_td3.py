@@ -21,6 +21,7 @@ from twinnav.agent.config import TD3Config
 from twinnav.agent.td3 import TD3
 from twinnav.envs.lidar_nav import LidarNavEnv
 from twinnav.errors import UserError
+from twinnav.experiments.outputs import check_output_file
 from twinnav.io import write_json
 
 FILL = 5_000
@@ -113,6 +114,7 @@ def run(steps: int = 300, threads: int = 1, log=print) -> dict:
 
 
 def main(args) -> int:
+    check_output_file(args.json, "--json")  # before the measurement, not after it
     out = run(steps=100 if args.quick else 300)
     if args.json:
         write_json(args.json, out)

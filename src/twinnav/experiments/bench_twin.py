@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 
+from twinnav.experiments.outputs import check_output_file
 from twinnav.experiments.pretrained import load_pretrained
 from twinnav.io import write_json
 from twinnav.robots.simulated import SimulatedRobot
@@ -67,6 +68,7 @@ def run(cycles: int = CYCLES, model: str | None = None, log=print) -> dict:
 
 
 def main(args) -> int:
+    check_output_file(args.json, "--json")  # before the measurement, not after it
     out = run(cycles=200 if args.quick else CYCLES)
     if args.json:
         write_json(args.json, out)

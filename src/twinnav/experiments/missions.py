@@ -39,6 +39,8 @@ __all__ = [  # the loaders and buffers live in pretrained.py and rehearsal.py; k
     "DEFAULT_MODEL",
     "DEMO_CAPACITY",
     "REHEARSAL_STEPS",
+    "COLLISION",
+    "SUCCESS",
     "ActorOnly",
     "MissionHooks",
     "MissionReport",
@@ -50,7 +52,9 @@ __all__ = [  # the loaders and buffers live in pretrained.py and rehearsal.py; k
     "summarize_missions",
 ]
 
-SUCCESS, COLLISION = "success", "collision"  # mission outcomes counted in the reports
+# Mission outcomes the reports count (plain strings until twinnav.types.Outcome lands; a StrEnum
+# compares equal to them, so switching is this one line). Any other outcome counts as a time-out.
+SUCCESS, COLLISION = "success", "collision"
 
 
 @dataclass

@@ -23,7 +23,9 @@ from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
 from twinnav.agent.train import Trainer
 from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import (
+    COLLISION,
     DEFAULT_MODEL,
+    SUCCESS,
     load_pretrained,
     rehearsal_buffers,
     run_mission,
@@ -140,15 +142,16 @@ def check_inputs(out, model, reality, scenarios, force: bool) -> Path:
 
 def _method_stats(ms: list[dict]) -> dict:
     n = len(ms)
-    count = {o: sum(d["outcome"] == o for d in ms) for o in ("success", "collision")}
-    count["timeout"] = n - count["success"] - count["collision"]
+    success = sum(d["outcome"] == SUCCESS for d in ms)
+    collision = sum(d["outcome"] == COLLISION for d in ms)
+    count = {"success": success, "collision": collision, "timeout": n - success - collision}
     out = {"missions": n}
     for k, c in count.items():
         lo, hi = wilson(c, n)
         out[f"{k}_rate"] = c / n if n else 0.0
         out[f"{k}_ci"] = [lo, hi]
     for key, field in (("travel_time_s", "travel_time_s"), ("mission_time_s", "mission_time_s")):
-        ci = mean_ci([d[field] for d in ms if d["outcome"] == "success"])
+        ci = mean_ci([d[field] for d in ms if d["outcome"] == SUCCESS])
         out[key] = ci[0] if ci else None
         out[f"{key}_ci"] = [max(0.0, ci[1]), ci[2]] if ci else None  # a time is never negative
     retr = [r for d in ms for r in d["retrainings"]]
@@ -161,7 +164,7 @@ def _method_stats(ms: list[dict]) -> dict:
     out["per_scenario"] = {
         sc: {
             "missions": len(g := [d for d in ms if d["scenario"] == sc]),
-            "success_rate": sum(d["outcome"] == "success" for d in g) / len(g),
+            "success_rate": sum(d["outcome"] == SUCCESS for d in g) / len(g),
         }
         for sc in dict.fromkeys(d["scenario"] for d in ms)
     }

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from twinnav.envs.lidar_nav import LidarNavEnv
+from twinnav.experiments.outputs import check_output_file
 from twinnav.sim.render import save_gif, save_png
 
 
@@ -17,6 +18,8 @@ def run_sim(
     gif: str | None = None,
 ) -> str:
     """Run ``steps`` control steps (resetting after each episode); return a summary line."""
+    check_output_file(png, "--png")
+    check_output_file(gif, "--gif")
     env = LidarNavEnv(scenario, render_mode="rgb_array")
     obs, info = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
