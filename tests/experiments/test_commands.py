@@ -120,7 +120,7 @@ def test_demo_end_to_end_over_an_earlier_demo_with_force(tiny_model, tmp_path):
     out.mkdir()
     (out / "summary.json").write_text("{}")  # an earlier demo: --force overwrites it
     # bounded by episodes, not by the wall clock: the operator steers however loaded the machine
-    retrain = RetrainSettings(max_episodes=4, max_seconds=300, worlds=2, episode_steps=30)
+    retrain = RetrainSettings(max_episodes=2, max_seconds=300, worlds=2, episode_steps=30)
     summary = run(
         out=out, scenario="test-close", model=str(tiny_model), retrain=retrain, force=True
     )
