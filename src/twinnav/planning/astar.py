@@ -180,7 +180,11 @@ def _shorten(label: np.ndarray, cells: np.ndarray, pts: np.ndarray) -> np.ndarra
         parts = [(0, n - 1, FREE | START_BAND | GOAL_BAND)]
     else:
         first, last = int(np.argmax(free)), n - 1 - int(np.argmax(free[::-1]))
-        parts = [(0, first, FREE | START_BAND), (first, last, FREE), (last, n - 1, FREE | GOAL_BAND)]
+        parts = [
+            (0, first, FREE | START_BAND),
+            (first, last, FREE),
+            (last, n - 1, FREE | GOAL_BAND),
+        ]
     keep = [np.zeros(1, dtype=np.int64)]
     for lo, hi, allowed in parts:
         if hi > lo:
