@@ -8,7 +8,8 @@ A 20 m x 15 m arena at 0.1 m (30,000 cells) with a U-trap, a long wall and 12 ra
   inside the U to a goal behind its closed end (the way out is long), i.e. what one replan costs;
 * ``a*``: the search and shortening alone; ``subgoal``: one cycle's subgoal on a standing path;
 * ``shapes``: the mask merged into the mirror's boxes.
-Compiled kernels are warmed up first (numba caches them on disk).
+Compiled kernels are warmed up first (numba caches them on disk). Columns: wall-clock median and
+99th percentile, and the median CPU time of the thread (what the step costs when it has a core).
 """
 
 from __future__ import annotations
@@ -49,12 +50,15 @@ def ranges_for(obs, pose, angles, rmax=10.0):
 
 
 def timed(fn, repeats):
-    out = []
+    """Median and 99th percentile of the wall time, and the median CPU time [ms] (on a loaded
+    machine the wall time includes waiting for a core; the CPU time does not)."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         fn()
-        out.append((time.perf_counter() - t0) * 1e3)
-    return np.median(out), np.percentile(out, 99)
+        wall.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.thread_time() - c0) * 1e3)
+    return np.median(wall), np.percentile(wall, 99), np.median(cpu)
 
 
 def main() -> None:
@@ -102,9 +106,9 @@ def main() -> None:
     m = OccupancyMap(W, H)
     m._occupied = mask  # the benchmark's mask, to time the merge on a known map
     rows.append((f"shapes ({len(m.shapes())} boxes)", *timed(m.shapes, args.repeats)))
-    print(f"{'step':34s} {'p50 [ms]':>9s} {'p99 [ms]':>9s}")
-    for name, p50, p99 in rows:
-        print(f"{name:34s} {p50:9.3f} {p99:9.3f}")
+    print(f"{'step':34s} {'p50 [ms]':>9s} {'p99 [ms]':>9s} {'cpu p50':>9s}")
+    for name, p50, p99, cpu in rows:
+        print(f"{name:34s} {p50:9.3f} {p99:9.3f} {cpu:9.3f}")
 
 
 if __name__ == "__main__":
