@@ -110,3 +110,25 @@ def test_bad_input_is_refused_with_a_clear_message():
     with pytest.raises(ValueError, match="max_cells"):
         OccupancyMap(1000.0, 1000.0)
     assert not m.update((1.0, 1.0, 0.0), np.zeros(2), np.array([np.nan, np.nan]), 10.0)
+
+
+def test_the_u_stays_closed_with_range_noise_and_pose_error_after_long_facing():
+    m = OccupancyMap(*ARENA)
+    rng = np.random.default_rng(2)
+    angles = uniform_angles(180)
+    front = angles[np.abs(angles) < math.pi / 2]
+
+    def sweep(pose, a):
+        r = cast(pose, a, [], U, ARENA) + rng.normal(0.0, 0.03, a.shape)  # 3 cm range noise
+        est = (pose[0] + rng.normal(0, 0.05), pose[1] + rng.normal(0, 0.05),
+               pose[2] + rng.normal(0, 0.01))  # fmt: skip  # 5 cm, 0.6 deg pose error
+        m.update(est, a, np.where(r > 10.0, np.inf, r), 10.0)
+
+    for x in np.arange(3.0, 10.6, 0.1):
+        sweep((float(x), 7.5, 0.0), angles)
+    for _ in range(100):  # ten seconds facing the closed end
+        sweep((10.5, 7.5, 0.0), front)
+    planner = GlobalPlanner(m.spec, PlannerConfig())
+    planner.set_map(m.occupied())
+    path = planner.plan((10.5, 7.5), (16.0, 7.5))
+    assert path is not None and min(p[0] for p in path) < 8.0
