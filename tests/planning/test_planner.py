@@ -131,11 +131,17 @@ def test_replans_when_blocked_off_path_or_the_map_changed():
     assert p.step((4.0, 7.5), goal, now=0.2).replanned == ""
     assert p.step((4.0, 7.5), goal, now=1.3).replanned == "map"  # the interval passed
     p.set_map(rasterize([Box(9.0, 7.5, 0.5, 3.0)]))  # on the path
-    s = p.step((4.2, 7.5), goal, now=1.4)
+    assert p.step((4.2, 7.5), goal, now=1.4).replanned == ""  # folded in after map_interval
+    s = p.step((4.3, 7.5), goal, now=1.7)
     assert s.replanned == "blocked" and s.path is not None
     assert true_min_clearance(s.path, [Box(9.0, 7.5, 0.5, 3.0)]) >= CFG.inflation - 1e-6
-    assert p.step((4.2, 10.0), goal, now=1.5).replanned == "off-path"
-    assert p.step((4.2, 10.0), (15.0, 9.0), now=1.6).replanned == "new"
+    p.set_map(rasterize([Box(9.0, 7.5, 0.5, 3.5)]))
+    s = p.step((4.3, 10.0), goal, now=1.8)
+    assert s.replanned == "off-path"  # and the replan folds in the new map at once
+    assert true_min_clearance(s.path, [Box(9.0, 7.5, 0.5, 3.5)]) >= CFG.inflation - 1e-6
+    assert p.step((4.3, 10.0), (15.0, 9.0), now=1.9).replanned == "new"
+    with pytest.raises(ValueError, match="does not match"):
+        p.set_map(np.zeros((3, 3), dtype=bool))
 
 
 def test_plan_on_grid_start_equal_goal_cell():

@@ -12,7 +12,10 @@ It replans (reason in :attr:`PlannerStep.replanned`) when there is no path yet o
 (``"new"``), the rest of the path is no longer clear on the present map (``"blocked"``), the
 robot is more than ``off_path_distance`` from the path (``"off-path"``), or the map changed and
 ``replan_interval`` has passed since the last plan (``"map"``: a shorter way may have opened).
-Time is the caller's clock (simulated or ROS time), so seeded runs replan identically.
+A new map (:meth:`GlobalPlanner.set_map`) is only stored; its clearance (a distance transform,
+about 1.5 ms at 30,000 cells) is computed when a replan is due anyway, when there is no path,
+or at most every ``map_interval``, so a map that changes every sweep costs one transform every
+few cycles. Time is the caller's clock (simulated or ROS time), so seeded runs replan identically.
 """
 
 from __future__ import annotations
@@ -35,10 +38,12 @@ class PlannerConfig:
     subgoal_distance: float = 3.0  # how far along the path the subgoal lies
     off_path_distance: float = 1.0  # farther than this from the path: replan
     replan_interval: float = 1.0  # [s] least time between replans for a mere map change
+    map_interval: float = 0.3  # [s] least time between folding in new maps (blocked checks)
 
     def __post_init__(self):
         if not (self.collision_distance > 0 and self.margin >= 0 and self.subgoal_distance > 0
-                and self.off_path_distance > 0 and self.replan_interval >= 0):  # fmt: skip
+                and self.off_path_distance > 0 and self.replan_interval >= 0
+                and self.map_interval >= 0):  # fmt: skip
             raise ValueError(f"PlannerConfig: distances must be positive, got {self}")
 
     @property
@@ -69,24 +74,36 @@ class GlobalPlanner:
         self._goal: Point | None = None
         self._map_changed = False
         self._planned_at = -math.inf
-        self._failed = False
+        self._pending: np.ndarray | None = None
+        self._folded_at = -math.inf
 
     def set_map(self, occupied: np.ndarray) -> None:
-        """Take a new occupancy mask (ny, nx); call only when it changed (costs about 1 ms)."""
-        self.clear = clearance_from_mask(occupied, self.spec)
-        self._map_changed = True
+        """Take a new occupancy mask (ny, nx) when it changed; stored, folded in when needed."""
+        if occupied.shape != self.spec.shape:
+            raise ValueError(
+                f"mask shape {occupied.shape} does not match the grid {self.spec.shape}"
+            )
+        self._pending = np.array(occupied, dtype=bool)
+
+    def clearance(self) -> np.ndarray:
+        """The clearance grid [m] of the latest map (folding in a stored one now)."""
+        self._fold(self._folded_at)
+        return self.clear
 
     def plan(self, start: Point, goal: Point) -> tuple[Point, ...] | None:
-        """Plan from ``start`` to ``goal`` on the present map and keep the result."""
+        """Plan from ``start`` to ``goal`` on the latest map and keep the result."""
+        self._fold(self._folded_at)
         path = plan_on_grid(self.clear, self.spec, start, goal, self.need)
         self.path = None if path is None else tuple(path)
         self._goal = (float(goal[0]), float(goal[1]))
         self._map_changed = False
-        self._failed = path is None
         return self.path
 
     def step(self, pos: Point, goal: Point, now: float) -> PlannerStep:
         """Replan if needed, then choose the subgoal for a robot at ``pos`` [m] at time ``now``."""
+        due = self._route_reason(pos, goal) or self.path is None
+        if self._pending is not None and (due or now - self._folded_at >= self.config.map_interval):
+            self._fold(now)
         reason = self.replan_reason(pos, goal, now)
         if reason:
             self._planned_at = now
@@ -96,15 +113,14 @@ class GlobalPlanner:
         return PlannerStep(self.subgoal(pos), self.path, reason)
 
     def replan_reason(self, pos: Point, goal: Point, now: float) -> str:
-        """Why a plan is needed now ("" when the present path stands)."""
-        if self._goal is None or math.dist(self._goal, goal) > 1e-6:
-            return "new"
+        """Why a plan is needed now on the folded-in map ("" when the present path stands)."""
+        route = self._route_reason(pos, goal)
+        if route:
+            return route
         if self.path is None:  # no way last time: try again when the map has changed
             return "map" if self._map_changed else ""
-        i, proj, dist = self._project(pos)
-        if dist > self.config.off_path_distance:
-            return "off-path"
         if self._map_changed:
+            i, proj, _ = self._project(pos)
             rest = (proj, *self.path[i + 1 :])
             if not self._clear_between(rest, self._floor(pos)):
                 return "blocked"
@@ -142,6 +158,21 @@ class GlobalPlanner:
         return (float(best[0]), float(best[1]))
 
     # ----------------------------------------------------------------------------------------
+
+    def _route_reason(self, pos: Point, goal: Point) -> str:
+        """A replan that does not depend on the map: a new goal, or the robot off the path."""
+        if self._goal is None or math.dist(self._goal, goal) > 1e-6:
+            return "new"
+        if self.path is not None and self._project(pos)[2] > self.config.off_path_distance:
+            return "off-path"
+        return ""
+
+    def _fold(self, now: float) -> None:
+        if self._pending is not None:
+            self.clear = clearance_from_mask(self._pending, self.spec)
+            self._pending = None
+            self._map_changed = True
+            self._folded_at = now
 
     def _floor(self, pos: Point) -> float:
         """Clearance a straight segment from the robot must keep: the inflation, or the robot's
