@@ -27,7 +27,7 @@ def worlds():
 
 
 def test_the_families_the_issue_asks_for_are_there():
-    for name in ("u-trap", "long-wall", "doorway", "corridor", "dense", "facing-wall",
+    for name in ("u-trap", "cul-de-sac", "long-wall", "doorway", "corridor", "dense", "facing-wall",
                  "room-exit", "crossing", "head-on"):  # fmt: skip
         assert name in FAMILIES
 
@@ -59,7 +59,7 @@ def test_every_world_is_valid_and_has_a_path(worlds):
 def test_the_traps_stand_in_the_straight_way(worlds):
     for sc in worlds[0] + worlds[1]:
         family = sc.name.split("-", 1)[1].rsplit("-", 2)[0]
-        if family not in ("u-trap", "long-wall", "facing-wall", "room-exit"):
+        if family not in ("u-trap", "cul-de-sac", "long-wall", "facing-wall", "room-exit"):
             continue
         t = np.linspace(0.0, 1.0, 400)
         x = sc.robot[0] + t * (sc.goal[0] - sc.robot[0])

@@ -46,7 +46,14 @@ def drive(sc, cycles=400):
 
 @pytest.mark.parametrize(
     "family,index",
-    [("u-trap", 1), ("u-trap", 2), ("long-wall", 0), ("facing-wall", 0), ("room-exit", 2)],
+    [
+        ("u-trap", 1),
+        ("cul-de-sac", 0),
+        ("cul-de-sac", 1),
+        ("long-wall", 0),
+        ("facing-wall", 0),
+        ("room-exit", 2),
+    ],
 )
 def test_a_subgoal_follower_gets_out_of_dead_ends_without_touching_anything(family, index):
     sc = suite_world(family, index, seed=0)

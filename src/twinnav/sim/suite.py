@@ -1,12 +1,13 @@
 """A public suite of unseen worlds: procedural families of seeded scenarios for generalisation.
 
-Each family draws the layouts that trap a reactive policy -- dead ends, long walls, doorways,
-corridors, dense fields, walls in front of the start, rooms with one narrow exit, and walkers that
-cross or come head-on -- with its sizes (depths, openings, gaps, speeds) drawn per world. World
-``i`` of a family under ``seed`` depends only on (seed, family, i), never on how many are asked
-for. Arenas measure 16-24 m x 12-18 m (never the training arena's fixed 20 m x 15 m with its two
-wall pieces) and every world has fixed obstacles and no ``random`` block, so none is an episode of
-the training distribution or a built-in ``test-*`` scene.
+Each family draws the layouts that trap a reactive policy -- U-traps, narrow cul-de-sacs, long
+walls, doorways, corridors, dense fields, walls in front of the start, rooms with one narrow exit,
+and walkers that cross or come head-on -- with its sizes (depths, openings, gaps, speeds) drawn per
+world. World ``i`` of a family under ``seed`` depends only on (seed, family name, i), never on how
+many are asked for or on which other families exist. Arenas measure 16-24 m x 12-18 m (never the
+training arena's fixed 20 m x 15 m with its two wall pieces) and every world has fixed obstacles
+and no ``random`` block, so none is an episode of the training distribution or a built-in
+``test-*`` scene.
 
 Every world is validated as a scenario file would be (:func:`twinnav.sim.scenario.parse_scenario`:
 start and goal inside the arena, clear of every obstacle), with the start >= ``START_CLEARANCE``
@@ -20,6 +21,7 @@ Moving boxes are not in the suite: the scenario format's moving obstacles are ci
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -74,22 +76,31 @@ def _yaw_to(a, b, rng, spread=0.3) -> float:
 
 
 def _u_trap(rng) -> _Draft:
+    return _dead_end(rng, depth=(2.0, 4.5), opening=(2.4, 5.0), inside=bool(rng.random() < 0.5))
+
+
+def _cul_de_sac(rng) -> _Draft:
+    return _dead_end(rng, depth=(4.0, 7.0), opening=(2.0, 2.6), inside=True)
+
+
+def _dead_end(rng, depth, opening, inside: bool) -> _Draft:
+    """Three walls open towards the start, the goal behind the closed end; ``inside``: the robot
+    starts in the dead end, facing its closed end."""
     d = _arena(rng)
-    depth, opening = rng.uniform(2.0, 4.5), rng.uniform(2.4, 5.0)
+    depth, opening = rng.uniform(*depth), rng.uniform(*opening)
     cx, cy = rng.uniform(0.45, 0.6) * d.w, rng.uniform(0.4, 0.6) * d.h
     back = cx + depth / 2
     lo, hi = cy - opening / 2 - THICK, cy + opening / 2 + THICK
     d.wall(back - THICK, lo, back, hi)
     d.wall(back - depth, lo, back, lo + THICK)
     d.wall(back - depth, hi - THICK, back, hi)
-    inside = rng.random() < 0.5  # a cul-de-sac: the robot starts in the dead end
     if inside:
-        d.robot = (back - THICK - rng.uniform(1.0, max(1.05, depth - 1.0)), cy, 0.0)
+        d.robot = (back - THICK - rng.uniform(1.0, max(1.05, min(depth - 1.0, 2.5))), cy, 0.0)
     else:
         d.robot = (rng.uniform(1.5, back - depth - 1.5), cy + rng.uniform(-1.0, 1.0), 0.0)
     d.goal = (rng.uniform(back + 1.5, d.w - 1.2), cy + rng.uniform(-1.5, 1.5))
     d.robot = (*d.robot[:2], _yaw_to(d.robot, d.goal, rng))
-    d.description = (f"U-trap {depth:.1f} m deep, {opening:.1f} m open towards the start"
+    d.description = (f"a dead end {depth:.1f} m deep, {opening:.1f} m wide, open towards the start"
                      + (", the robot inside facing its closed end" if inside else ""))  # fmt: skip
     return d
 
@@ -247,8 +258,8 @@ def _head_on(rng) -> _Draft:
 
 
 FAMILIES: dict[str, Callable[[np.random.Generator], _Draft]] = {
-    "u-trap": _u_trap, "long-wall": _long_wall, "doorway": _doorway, "corridor": _corridor,
-    "dense": _dense, "facing-wall": _facing_wall, "room-exit": _room_exit,
+    "u-trap": _u_trap, "cul-de-sac": _cul_de_sac, "long-wall": _long_wall, "doorway": _doorway,
+    "corridor": _corridor, "dense": _dense, "facing-wall": _facing_wall, "room-exit": _room_exit,
     "crossing": _crossing, "head-on": _head_on,
 }  # fmt: skip
 
@@ -271,8 +282,9 @@ def suite_worlds(name: str = "all", n: int = 12, seed: int = 0) -> list[Scenario
 
 def suite_world(family: str, index: int, seed: int = 0) -> Scenario:
     """World ``index`` of ``family`` under ``seed`` (module docstring): the first valid draw."""
-    fam = list(FAMILIES).index(family)
-    rng = np.random.default_rng([seed, fam, index])
+    if family not in FAMILIES:
+        raise UserError(f"unknown suite family {family!r} (known: {', '.join(FAMILIES)})")
+    rng = np.random.default_rng([seed, zlib.crc32(family.encode()), index])  # order-free
     name = f"suite-{family}-{seed}-{index:03d}"
     for _ in range(DRAWS):
         draft = _mirror(FAMILIES[family](rng), bool(rng.random() < 0.5), bool(rng.random() < 0.5))
