@@ -14,10 +14,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
+from twinnav.io import atomic_write
 from twinnav.sim.geometry import surface_distance
-from twinnav.sim.scenario import Box, Circle
+from twinnav.sim.shapes import Box, Circle
 
 NEAR_DISTANCE = 1.5  # [m] the paper's red/green threshold
+MAX_IMAGE_SIDE = 2000  # [px] a picture's longest side; larger worlds are drawn at a smaller scale
 GREEN, RED = (60, 170, 75), (215, 50, 45)
 WALL, FLOOR, RAY = (40, 40, 40), (250, 250, 246), (150, 190, 235)
 ROBOT, GOAL, TRAIL = (30, 80, 200), (240, 180, 0), (90, 120, 220)
@@ -46,8 +48,18 @@ class Frame:
     labels: list[str] = field(default_factory=list)
 
 
+def fit_scale(width: float, height: float, scale: float = 30.0, margin: int = 10) -> float:
+    """``scale`` [px/m], lowered so that neither side of the picture exceeds MAX_IMAGE_SIDE."""
+    room = MAX_IMAGE_SIDE - 2 * margin - 22
+    return min(scale, room / max(width, height, 1e-9))
+
+
 def draw(frame: Frame, scale: float = 30.0, margin: int = 10) -> np.ndarray:
-    """The frame as an RGB image (H, W, 3) uint8; ``scale`` pixels per metre."""
+    """The frame as an RGB image (H, W, 3) uint8; ``scale`` pixels per metre (at most).
+
+    A world too large for ``MAX_IMAGE_SIDE`` pixels at ``scale`` is drawn at a smaller scale.
+    """
+    scale = fit_scale(frame.width, frame.height, scale, margin)
     top = 22 if frame.caption else 0
     wpx = int(round(frame.width * scale)) + 2 * margin
     hpx = int(round(frame.height * scale)) + 2 * margin + top
@@ -129,7 +141,5 @@ def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: float = 10.0) 
 
 
 def _atomic_save(img: Image.Image, path: Path, fmt: str, **kw) -> None:
-    from twinnav.io import atomic_write
-
     with atomic_write(path) as f:
         img.save(f, format=fmt, **kw)

@@ -28,7 +28,6 @@ by callers that ask for the file's fixed start.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -37,70 +36,29 @@ import numpy as np
 
 from twinnav.errors import ScenarioError
 from twinnav.sim.geometry import surface_distance
+from twinnav.sim.layout import LAYOUT_TRIES, find_spawn, mean_random_area, sample_layout
+from twinnav.sim.shapes import (
+    DEFAULT_GOAL_CLEARANCE,
+    Box,
+    Circle,
+    MovingCircle,
+    RandomSpec,
+    Scenario,
+)
 from twinnav.yamlfiles import parse_yaml, read_named_yaml
 
+__all__ = [
+    "DEFAULT_COLLISION_DISTANCE", "DEFAULT_GOAL_CLEARANCE", "MAX_ARENA_SIDE", "MAX_EPISODE_STEPS",
+    "MAX_OBSTACLES", "MAX_RANDOM_COVER", "Box", "Circle", "MovingCircle", "RandomSpec", "Scenario",
+    "ScenarioError", "builtin_names", "clearance", "load_scenario", "parse_scenario",
+]  # fmt: skip
+
 DEFAULT_COLLISION_DISTANCE = 0.7  # [m] the paper's Husky minimum collision distance
-DEFAULT_GOAL_CLEARANCE = 1.5  # [m] goal radius 0.5 + collision distance 0.7 + 0.3 margin
-
-
-
-@dataclass(frozen=True, slots=True)
-class Circle:
-    x: float  # [m]
-    y: float  # [m]
-    radius: float  # [m]
-
-
-@dataclass(frozen=True, slots=True)
-class Box:
-    x: float  # [m] centre
-    y: float  # [m] centre
-    length: float  # [m] along the box's own x axis
-    width: float  # [m] along the box's own y axis
-    yaw: float = 0.0  # [rad]
-
-    def corners(self) -> np.ndarray:
-        """The four corners (4, 2) [m] in the world frame."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        hl, hw = self.length / 2, self.width / 2
-        local = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
-        return local @ np.array([[c, s], [-s, c]]) + (self.x, self.y)
-
-
-@dataclass(frozen=True, slots=True)
-class MovingCircle:
-    """A circle that follows ``waypoints`` (looping or ping-pong) or wanders inside ``wander``."""
-
-    radius: float  # [m]
-    speed: float  # [m/s] path speed, or the wanderer's maximum speed
-    x: float  # [m] start
-    y: float  # [m] start
-    waypoints: tuple[tuple[float, float], ...] = ()
-    loop: bool = False
-    wander: tuple[float, float, float, float] | None = None  # xmin, xmax, ymin, ymax [m]
-
-
-@dataclass(frozen=True, slots=True)
-class RandomSpec:
-    obstacles: int  # random boxes and circles re-placed each episode
-    robot_clearance: float  # [m] spawn clearance to every obstacle and wall
-    goal_distance: float  # [m] minimum start-to-goal distance
-    goal_clearance: float = DEFAULT_GOAL_CLEARANCE  # [m]
-
-
-@dataclass(frozen=True, slots=True)
-class Scenario:
-    name: str
-    width: float  # [m]
-    height: float  # [m]
-    robot: tuple[float, float, float]  # x [m], y [m], yaw [rad]
-    goal: tuple[float, float]  # [m]
-    obstacles: tuple[Circle | Box, ...] = ()
-    dynamic: tuple[MovingCircle, ...] = ()
-    random: RandomSpec | None = None
-    max_steps: int = 500
-    description: str = ""
-    source: str = "<memory>"
+# Bounds (docs/LIMITS.md says why each): checked while parsing, before any work.
+MAX_ARENA_SIDE = 1000.0  # [m] 50 times the paper's 20 m arena
+MAX_OBSTACLES = 1000  # static + moving + random, per episode
+MAX_EPISODE_STEPS = 100_000  # control steps of 0.1 s: 2.8 h of robot time
+MAX_RANDOM_COVER = 0.5  # the share of the free floor the random obstacles may cover on average
 
 
 # --------------------------------------------------------------------------------------------
@@ -138,12 +96,23 @@ class _Reader:
             self.fail(key, f"must not be negative, got {v:g}")
         return v
 
-    def integer(self, value: Any, key: str, *, minimum: int) -> int:
+    def integer(self, value: Any, key: str, *, minimum: int, maximum: int | None = None) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             self.fail(key, f"expected a whole number, got {_kind(value)}")
         if value < minimum:
             self.fail(key, f"must be at least {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            self.fail(key, f"must be at most {maximum} (docs/LIMITS.md), got {value}")
         return int(value)
+
+    def items(self, value: Any, key: str) -> list:
+        """A list of at most MAX_OBSTACLES entries (``None`` is an empty list)."""
+        value = [] if value is None else value
+        if not isinstance(value, list):
+            self.fail(key, f"expected a list, got {_kind(value)}")
+        if len(value) > MAX_OBSTACLES:
+            self.fail(key, f"{len(value)} entries; at most {MAX_OBSTACLES} (docs/LIMITS.md)")
+        return value
 
     def boolean(self, value: Any, key: str) -> bool:
         if not isinstance(value, bool):
@@ -190,6 +159,9 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     arena = r.mapping(top["arena"], "arena", {"width", "height"}, set())
     w = r.number(arena["width"], "arena.width", positive=True)
     h = r.number(arena["height"], "arena.height", positive=True)
+    for key, side in (("arena.width", w), ("arena.height", h)):
+        if side > MAX_ARENA_SIDE:
+            r.fail(key, f"{side:g} m; at most {MAX_ARENA_SIDE:g} m (docs/LIMITS.md)")
 
     rob = r.mapping(top["robot"], "robot", {"x", "y"}, {"yaw"})
     robot = (
@@ -204,9 +176,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
             r.fail(key, f"({px:g}, {py:g}) is outside the {w:g} m x {h:g} m arena")
 
     obstacles = []
-    raw_obs = top.get("obstacles") or []
-    if not isinstance(raw_obs, list):
-        r.fail("obstacles", f"expected a list, got {_kind(raw_obs)}")
+    raw_obs = r.items(top.get("obstacles"), "obstacles")
     for i, item in enumerate(raw_obs):
         key = f"obstacles[{i}]"
         if not isinstance(item, dict):
@@ -242,9 +212,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         obstacles.append(ob)
 
     dynamic = []
-    raw_dyn = top.get("dynamic") or []
-    if not isinstance(raw_dyn, list):
-        r.fail("dynamic", f"expected a list, got {_kind(raw_dyn)}")
+    raw_dyn = r.items(top.get("dynamic"), "dynamic")
     for i, item in enumerate(raw_dyn):
         dynamic.append(_parse_moving(r, item, f"dynamic[{i}]", w, h))
 
@@ -255,7 +223,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
             {"goal_clearance"},
         )  # fmt: skip
         random_spec = RandomSpec(
-            r.integer(m["obstacles"], "random.obstacles", minimum=0),
+            r.integer(m["obstacles"], "random.obstacles", minimum=0, maximum=MAX_OBSTACLES),
             r.number(m["robot_clearance"], "random.robot_clearance", positive=True),
             r.number(m["goal_distance"], "random.goal_distance", nonneg=True),
             r.number(
@@ -263,7 +231,12 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
                 positive=True,
             ),
         )  # fmt: skip
-    max_steps = r.integer(top.get("max_steps", 500), "max_steps", minimum=1)
+    total = len(obstacles) + len(dynamic) + (random_spec.obstacles if random_spec else 0)
+    if total > MAX_OBSTACLES:
+        r.fail("obstacles", f"{total} obstacles in all; at most {MAX_OBSTACLES} (docs/LIMITS.md)")
+    max_steps = r.integer(
+        top.get("max_steps", 500), "max_steps", minimum=1, maximum=MAX_EPISODE_STEPS
+    )
     description = top.get("description", "")
     if not isinstance(description, str):
         r.fail("description", f"expected a string, got {_kind(description)}")
@@ -347,16 +320,45 @@ def _check_placement(r: _Reader, sc: Scenario) -> None:
                 f"{limit:g} m (its collision distance)",
             )
     if sc.random is not None:
-        from twinnav.sim.layout import find_spawn  # local: layout imports this module
+        _check_random(r, sc)
 
-        rng = np.random.default_rng(0)
-        if find_spawn(sc, sc.obstacles, rng, tries=4000) is None:
+
+def _check_random(r: _Reader, sc: Scenario) -> None:
+    """Refuse a ``random`` spec that cannot be placed, quickly and before any episode runs."""
+    spec = sc.random
+    free = sc.width * sc.height - sum(_area(ob) for ob in sc.obstacles)
+    cover = spec.obstacles * mean_random_area()
+    if spec.obstacles and cover > MAX_RANDOM_COVER * free:
+        r.fail(
+            "random.obstacles",
+            f"{spec.obstacles} random obstacles would cover about {cover:.0f} m^2 of the "
+            f"{max(free, 0.0):.0f} m^2 of free floor; at most {MAX_RANDOM_COVER:.0%} "
+            f"(about {int(MAX_RANDOM_COVER * max(free, 0.0) / mean_random_area())} obstacles)",
+        )
+    rng = np.random.default_rng(0)
+    if find_spawn(sc, sc.obstacles, rng, tries=4000) is None:
+        r.fail(
+            "random.robot_clearance",
+            f"no start with {spec.robot_clearance:g} m clearance and a goal "
+            f"{spec.goal_distance:g} m away (with {spec.goal_clearance:g} m "
+            "clearance) fits this arena and its static obstacles",
+        )
+    if spec.obstacles:
+        try:
+            sample_layout(sc, np.random.default_rng(0), tries=LAYOUT_TRIES)
+        except ScenarioError:
             r.fail(
-                "random.robot_clearance",
-                f"no start with {sc.random.robot_clearance:g} m clearance and a goal "
-                f"{sc.random.goal_distance:g} m away (with {sc.random.goal_clearance:g} m "
-                "clearance) fits this arena and its static obstacles",
+                "random",
+                f"no episode with {spec.obstacles} random obstacles and a start with "
+                f"{spec.robot_clearance:g} m clearance could be placed in {LAYOUT_TRIES} tries: "
+                "use fewer obstacles or smaller clearances",
             )
+
+
+def _area(ob: Circle | Box) -> float:
+    if isinstance(ob, Circle):
+        return math.pi * ob.radius**2
+    return ob.length * ob.width
 
 
 # --------------------------------------------------------------------------------------------
