@@ -1,4 +1,8 @@
-"""``twinnav sim``: run a scenario with a simple policy and draw what happened."""
+"""``twinnav sim``: run a scenario with a simple policy and draw what happened.
+
+A GIF keeps at most ``MAX_GIF_FRAMES`` frames, taken evenly over the run while it runs, so the
+memory it needs does not grow with ``steps``.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,8 @@ import numpy as np
 
 from twinnav.envs.lidar_nav import LidarNavEnv
 from twinnav.sim.render import save_gif, save_png
+
+MAX_GIF_FRAMES = 300
 
 
 def run_sim(
@@ -26,12 +32,13 @@ def run_sim(
     episode_steps = 0
     min_clearance = info["clearance"]
     last = None
-    for _ in range(steps):
+    stride = max(1, steps // MAX_GIF_FRAMES)
+    for step in range(steps):
         action = rng.uniform(-1, 1, 2).astype(np.float32) if policy == "random" else straight
         obs, reward, terminated, truncated, info = env.step(action)
         episode_steps += 1
         min_clearance = min(min_clearance, info["clearance"])
-        if gif:
+        if gif and step % stride == 0 and len(frames) < MAX_GIF_FRAMES:
             frames.append(env.render())
         if terminated or truncated:
             key = (
@@ -44,7 +51,7 @@ def run_sim(
     if png:
         save_png(last if last is not None else env.render(), png)
     if gif and frames:
-        save_gif(frames[:: max(1, len(frames) // 300)], gif)
+        save_gif(frames, gif)
     written = ", ".join(p for p in (png, gif) if p)
     return (
         f"{env.scenario.name}: {steps} steps, policy {policy}, episodes ended: "

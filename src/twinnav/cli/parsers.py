@@ -1,0 +1,225 @@
+"""The sub-command parsers, one function per command.
+
+Each ``add_*`` function adds one sub-command with its options, every value typed by
+:mod:`twinnav.cli.values`, and sets ``run`` to the ``module:function`` that carries it out;
+that module is imported only when its command runs, so ``twinnav scenarios`` does not load torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from twinnav.cli import values as v
+from twinnav.robots.robot_sim import add_arguments as robot_sim_arguments
+
+SCENARIO_HELP = (
+    "a built-in scenario name (see `twinnav scenarios`) or a path to a scenario YAML file"
+)
+REALITY_HELP = "reality profile: ideal, default, harsh or a YAML file"
+MODEL_HELP = "policy file or run folder (default: the shipped model)"
+
+
+def _retrain_seconds(s, default: float | None) -> None:
+    shown = f"{default:g} s" if default else "60 s"
+    s.add_argument(
+        "--retrain-seconds", type=v.seconds, default=default,
+        help=f"wall-time budget of one retraining (default {shown})",
+    )  # fmt: skip
+
+
+def add_demo(sub) -> None:
+    s = sub.add_parser(
+        "demo",
+        help="the main job: a twin mission with a halt, assisted retraining and resume",
+        description="With the shipped model: the pre-trained policy meets a situation it cannot "
+        "handle; the twin halts the robot, retrains with an operator's help and resumes. Writes "
+        "an animated GIF and a summary.",
+    )
+    s.add_argument("--out", default="out/demo", type=v.text, help="output folder (out/demo)")
+    s.add_argument("--scenario", default="test-static", type=v.text, help=SCENARIO_HELP)
+    s.add_argument(
+        "--teleop", choices=["scripted", "keyboard"], default="scripted",
+        help="keyboard: you are the operator",
+    )  # fmt: skip
+    s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
+    s.add_argument("--seed", type=v.seed, default=0)
+    s.add_argument("--model", type=v.text, help=MODEL_HELP)
+    _retrain_seconds(s, 45.0)
+    s.set_defaults(run="twinnav.cli.missions:demo")
+
+
+def add_scenarios(sub) -> None:
+    s = sub.add_parser("scenarios", help="list the built-in scenarios")
+    s.set_defaults(run="twinnav.cli.sim:scenarios")
+
+
+def add_sim(sub) -> None:
+    s = sub.add_parser(
+        "sim",
+        help="run a scenario with a simple policy and write a picture of it",
+        description="Run a scenario in the simulator with a simple policy; write PNG/GIF.",
+    )
+    s.add_argument("--scenario", default="test-static", type=v.text, help=SCENARIO_HELP)
+    s.add_argument(
+        "--steps", type=v.sim_steps, default=300,
+        help=f"control steps of 0.1 s (default 300, at most {v.MAX_SIM_STEPS})",
+    )  # fmt: skip
+    s.add_argument("--policy", choices=["random", "straight"], default="straight")
+    s.add_argument("--seed", type=v.seed, default=0)
+    s.add_argument("--png", type=v.text, help="write the last frame (with the trail) to this PNG")
+    s.add_argument("--gif", type=v.text, help="write an animated GIF of the run to this file")
+    s.set_defaults(run="twinnav.cli.sim:sim")
+
+
+def add_train(sub) -> None:
+    s = sub.add_parser(
+        "train",
+        help="pre-train TD3 in simulation (phase 1)",
+        description="Pre-train TD3 over batched worlds; checkpoints, metrics.csv, rewards.png.",
+    )
+    s.add_argument("--scenario", default="train", type=v.text, help=SCENARIO_HELP)
+    s.add_argument("--episodes", type=v.episodes, default=1000, help="stop after this many")
+    s.add_argument(
+        "--envs", type=v.envs, default=None,
+        help=f"worlds stepped in parallel (default 8, at most {v.MAX_ENVS})",
+    )  # fmt: skip
+    s.add_argument("--seed", type=v.seed, default=0)
+    s.add_argument("--out", required=True, type=v.text, help="run folder, e.g. runs/NAME")
+    s.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
+    s.add_argument("--config", type=v.text, help="JSON file of TD3Config fields to override")
+    s.add_argument("--device", type=v.text, default=None, help="torch device: cpu (default), cuda")
+    s.add_argument("--minutes", type=v.minutes, default=None, help="stop after this wall time")
+    s.add_argument(
+        "--target-success", type=v.success_rate, default=None,
+        help="stop once the periodic evaluation on the scenario reaches this rate",
+    )  # fmt: skip
+    s.add_argument("--eval-every", type=v.eval_every, default=100, help="episodes between evals")
+    s.add_argument("--utd", type=v.utd, default=None, help="gradient updates per env step")
+    s.add_argument(
+        "--recipe", choices=["paper", "shipped"], default="paper",
+        help="paper: Table I as is; shipped: the recipe of the shipped model (docs/TRAINING.md)",
+    )  # fmt: skip
+    s.set_defaults(run="twinnav.cli.learning:train")
+
+
+def add_eval(sub) -> None:
+    s = sub.add_parser(
+        "eval",
+        help="evaluate a method on scenarios (success, collision, timeout, travel time)",
+        description="Deterministic evaluation of td3, td3dt or hitl; writes a JSON report.",
+    )
+    s.add_argument("--method", choices=["td3", "td3dt", "hitl"], default="td3")
+    s.add_argument("--scenario", action="append", type=v.text, help=SCENARIO_HELP + " (repeat)")
+    s.add_argument("--episodes", type=v.eval_episodes, default=10, help="episodes per scenario")
+    s.add_argument("--seed", type=v.seed, default=0)
+    s.add_argument("--model", type=v.text, help=MODEL_HELP)
+    s.add_argument(
+        "--reality", default=None, type=v.text,
+        help=REALITY_HELP + "; with it, td3 drives a simulated physical robot on raw scans",
+    )  # fmt: skip
+    s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
+    s.add_argument("--operator", choices=["scripted", "keyboard"], default="scripted")
+    s.add_argument("--json", type=v.text, help="write the report to this JSON file")
+    s.add_argument("--log", type=v.text, help="record the missions to this MCAP file")
+    _retrain_seconds(s, None)
+    s.set_defaults(run="twinnav.cli.learning:evaluate")
+
+
+def _ros2_options(s) -> None:
+    s.add_argument("--domain-id", type=v.domain_id, default=None, help="ROS 2 domain id (0-232)")
+    s.add_argument("--namespace", type=v.text, default=None, help="ROS 2 namespace (/a200_0000)")
+    s.add_argument("--twist-stamped", action="store_true", help="send TwistStamped commands")
+    s.add_argument(
+        "--loopback", action="store_true",
+        help="DDS on the loopback interface only (a robot-sim on this machine)",
+    )  # fmt: skip
+    s.add_argument("--interface", type=v.interface, default=None, help="DDS network interface")
+
+
+def add_twin(sub) -> None:
+    s = sub.add_parser(
+        "twin",
+        help="run one mission through the digital twin (phase 2, 3)",
+        description="One mission: the physical robot is driven only through the twin.",
+    )
+    s.add_argument("--scenario", default="test-close", type=v.text, help=SCENARIO_HELP)
+    s.add_argument("--method", choices=["td3", "td3dt", "hitl"], default="td3dt")
+    s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
+    s.add_argument("--seed", type=v.seed, default=0)
+    s.add_argument("--model", type=v.text, help=MODEL_HELP)
+    s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
+    s.add_argument(
+        "--teleop", choices=["scripted", "keyboard", "web"], default="scripted",
+        help="who assists retraining with --method hitl",
+    )  # fmt: skip
+    s.add_argument("--gif", type=v.text, help="write an animated GIF of the mission")
+    s.add_argument("--json", type=v.text, help="write the mission report as JSON")
+    s.add_argument("--log", type=v.text, help="record the mission to this MCAP file")
+    s.add_argument("--dashboard", action="store_true", help="serve the live web dashboard")
+    s.add_argument("--host", default="127.0.0.1", type=v.text, help="dashboard address")
+    s.add_argument("--port", type=v.port, default=8765, help="dashboard port (1-65535)")
+    _ros2_options(s)
+    _retrain_seconds(s, None)
+    s.set_defaults(run="twinnav.cli.missions:twin")
+
+
+def add_reproduce(sub) -> None:
+    s = sub.add_parser(
+        "reproduce",
+        help="the paper's comparison: TD3, TD3DT and the human-assisted twin on the test scenes",
+        description="Evaluate TD3, TD3DT and hitl (scripted operator) on the test scenarios over "
+        "seeds; write DIR/README.md (Table III with 95 %% intervals, figures) and results.json.",
+    )
+    s.add_argument("--out", required=True, type=v.text, help="output folder")
+    s.add_argument("--quick", action="store_true", help="1 seed, short retraining (~10 min)")
+    s.add_argument("--seeds", type=v.seeds, default=None, help="seeds per scenario (default 3)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--pretrained", action="store_true", help="use the shipped model (default)")
+    g.add_argument("--train", action="store_true", help="pre-train a model first")
+    s.add_argument("--model", type=v.text, help="policy run folder (default: the shipped model)")
+    s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
+    s.set_defaults(run="twinnav.cli.missions:reproduce")
+
+
+def add_robot_sim(sub) -> None:
+    s = sub.add_parser(
+        "robot-sim",
+        help="the simulated physical Husky as its own ROS 2 process (real time, watchdog)",
+        description="Run a scenario's true world with a reality gap as a ROS 2 robot: publishes "
+        "scans and odometry, obeys cmd_vel, stops 0.5 s after the last command.",
+    )
+    robot_sim_arguments(s)
+    s.set_defaults(run="twinnav.cli.missions:robot_sim")
+
+
+def add_export(sub) -> None:
+    s = sub.add_parser("export", help="export the actor to ONNX")
+    s.add_argument("--model", type=v.text, help=MODEL_HELP)
+    s.add_argument("--onnx", required=True, type=v.text, help="output .onnx file")
+    s.set_defaults(run="twinnav.cli.learning:export")
+
+
+def add_bench(sub) -> None:
+    s = sub.add_parser("bench", help="measure speed against the peers (prints figures)")
+    s.add_argument(
+        "what",
+        choices=["sim", "td3", "twin", "retrain", "ros2"],
+        help="sim: simulator vs IR-SIM; td3: updates/s vs stable-baselines3; twin: "
+        "control-cycle latency; retrain: hitl vs td3dt; ros2: DDS latency",
+    )
+    s.add_argument("--json", type=v.text, help="also write the figures to this JSON file")
+    s.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    s.set_defaults(run="twinnav.cli.learning:bench")
+
+
+COMMANDS = (
+    add_demo, add_scenarios, add_sim, add_train, add_eval, add_twin, add_reproduce, add_robot_sim,
+    add_export, add_bench,
+)  # fmt: skip
+
+
+def add_commands(parser: argparse.ArgumentParser) -> None:
+    """Every sub-command, in the order ``twinnav --help`` lists them."""
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for add in COMMANDS:
+        add(sub)
