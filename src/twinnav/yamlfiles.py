@@ -2,7 +2,8 @@
 
 One place decides whether a string is a path, reads it, and turns every read or syntax error into
 ``error(source, key, problem)``: the caller's own exception type, so messages name the file, the
-key path (here: the line and column) and the problem.
+key path (here: the line and column) and the problem. A file larger than ``MAX_YAML_BYTES`` is
+refused before it is parsed (a scenario at its obstacle bound is about 100 kB).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from typing import Any
 
 import yaml
 
+MAX_YAML_BYTES = 2 * 1024 * 1024  # parsing takes about 1 s per MB; docs/LIMITS.md
+
 
 def read_named_yaml(
     name_or_path: str | Path, folder: str, builtins: Iterable[str], what: str,
@@ -22,7 +25,7 @@ def read_named_yaml(
     """(parsed document, source) of a built-in ``folder/NAME.yaml`` or of a YAML file's path."""
     text_path = str(name_or_path)
     path = Path(text_path)
-    if not (path.suffix in (".yaml", ".yml") or "/" in text_path or path.exists()):
+    if not (path.suffix in (".yaml", ".yml") or "/" in text_path or _exists(path)):
         names = sorted(builtins)
         if text_path not in names:
             raise error(text_path, "", f"no such built-in {what} (built-ins: {', '.join(names)})")
@@ -30,18 +33,34 @@ def read_named_yaml(
         source = f"built-in:{text_path}"
         return parse_yaml(res.read_text(encoding="utf-8"), source, error), source
     try:
+        if path.is_dir():
+            raise error(text_path, "", "names a folder, not a YAML file")
+        size = path.stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise error(text_path, "", f"{size} bytes; at most {MAX_YAML_BYTES} (docs/LIMITS.md)")
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise error(text_path, "", "file not found") from None
-    except (OSError, UnicodeDecodeError) as e:
+    except (OSError, ValueError) as e:  # UnicodeDecodeError and embedded NULs are ValueErrors
         raise error(text_path, "", f"cannot read: {e}") from None
     return parse_yaml(text, text_path, error), text_path
 
 
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except (OSError, ValueError):  # a name too long for the system, an embedded NUL
+        return False
+
+
 def parse_yaml(text: str, source: str, error: Callable[[str, str, str], Exception]) -> Any:
     """``yaml.safe_load``; a syntax error becomes ``error(source, 'line L, column C', ...)``."""
+    if len(text) > MAX_YAML_BYTES:
+        raise error(source, "", f"{len(text)} characters; at most {MAX_YAML_BYTES}")
     try:
         return yaml.safe_load(text)
+    except RecursionError:
+        raise error(source, "", "invalid YAML: nested too deeply") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else ""
