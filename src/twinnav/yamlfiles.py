@@ -3,7 +3,7 @@
 One place decides whether a string is a path, reads it, and turns every read or syntax error into
 ``error(source, key, problem)``: the caller's own exception type, so messages name the file, the
 key path (here: the line and column) and the problem. A file larger than ``MAX_YAML_BYTES`` is
-refused before it is parsed (a scenario at its obstacle bound is about 100 kB).
+refused before it is parsed (a scenario at its obstacle bound is about 50 kB).
 """
 
 from __future__ import annotations
@@ -15,7 +15,9 @@ from typing import Any
 
 import yaml
 
-MAX_YAML_BYTES = 2 * 1024 * 1024  # parsing takes about 1 s per MB; docs/LIMITS.md
+MAX_YAML_BYTES = 256 * 1024  # 5x a scenario at its obstacle bound; docs/LIMITS.md
+# libyaml's parser when PyYAML was built with it (about 6x faster), the same safe constructors.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def read_named_yaml(
@@ -54,11 +56,14 @@ def _exists(path: Path) -> bool:
 
 
 def parse_yaml(text: str, source: str, error: Callable[[str, str, str], Exception]) -> Any:
-    """``yaml.safe_load``; a syntax error becomes ``error(source, 'line L, column C', ...)``."""
+    """``yaml.safe_load`` (libyaml's when present).
+
+    A syntax error becomes ``error(source, 'line L, column C', ...)``.
+    """
     if len(text) > MAX_YAML_BYTES:
         raise error(source, "", f"{len(text)} characters; at most {MAX_YAML_BYTES}")
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader
     except RecursionError:
         raise error(source, "", "invalid YAML: nested too deeply") from None
     except yaml.YAMLError as e:
