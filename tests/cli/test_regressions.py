@@ -141,6 +141,8 @@ BAD_PROFILES = {
     "unknown key": "ludicrous_speed: 1\n",
     "not a mapping": "- 1\n- 2\n",
     "bad base": "base: plaid\n",
+    "endless latency": "command_latency: 1.0e+300\n",
+    "no scans": "scan_rate: 1.0e-300\n",
 }
 
 
@@ -188,6 +190,19 @@ def _random(n) -> dict:
         ({"arena": {"width": 1e7, "height": 15.0}}, "arena.width"),
         ({"arena": {"width": 20.0, "height": 1e300}}, "arena.height"),
         ({"max_steps": 10**9}, "max_steps"),
+        (
+            {
+                "dynamic": [
+                    {
+                        "shape": "circle",
+                        "radius": 0.3,
+                        "speed": 1e300,
+                        "waypoints": [[5, 2], [5, 13]],
+                    }
+                ]
+            },
+            "dynamic[0].speed",
+        ),  # fmt: skip
         ({"obstacles": [{"shape": "circle", "x": 10, "y": 2, "radius": 0.01}] * 1001}, "obstacles"),
     ],
 )

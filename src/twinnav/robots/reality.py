@@ -74,6 +74,15 @@ _POSITIVE = {"max_linear_accel", "max_angular_accel", "scan_rate", "odom_rate"}
 _SIGNED = {"odom_yaw_bias"}
 _PROBABILITIES = {"dropout_prob", "dropout_nan_fraction", "spurious_prob"}
 _FRACTIONS_BELOW_ONE = {"linear_slip", "yaw_slip"}  # slip 1 would mean the robot cannot move
+# Upper bounds of a physical robot's gap (docs/REALITY.md): past them the simulated robot is no
+# robot at all (it never obeys within a mission, or its noise is larger than the signal).
+_MAXIMA = {
+    "actuator_tau": 5.0, "command_latency": 5.0, "scan_latency": 5.0,  # [s]
+    "velocity_noise": 1.0, "yaw_rate_noise": 1.0,  # [1] 100 % of the command
+    "odom_xy_noise": 1.0, "odom_yaw_noise": 1.0, "odom_yaw_bias": 1.0,  # per metre of travel
+    "range_noise": 1.0,  # [m]
+}  # fmt: skip
+_MIN_RATE = 0.1  # [Hz] scans and odometry at least every 10 s
 
 
 def _kind(value: Any) -> str:
@@ -101,6 +110,10 @@ def _check_value(key: str, value: Any, source: str) -> Any:
     v = float(value)
     if math.isnan(v) or (math.isinf(v) and (key not in _MAY_BE_INF or v < 0)):
         raise RealityError(source, key, f"must be finite, got {v}")
+    if key in _MAXIMA and abs(v) > _MAXIMA[key]:
+        raise RealityError(source, key, f"must be at most {_MAXIMA[key]:g} in size, got {v:g}")
+    if key in {"scan_rate", "odom_rate"} and v < _MIN_RATE:
+        raise RealityError(source, key, f"must be at least {_MIN_RATE:g} Hz, got {v:g}")
     if key in _SIGNED:
         return v
     if v < 0:

@@ -49,8 +49,9 @@ from twinnav.yamlfiles import parse_yaml, read_named_yaml
 
 __all__ = [
     "DEFAULT_COLLISION_DISTANCE", "DEFAULT_GOAL_CLEARANCE", "MAX_ARENA_SIDE", "MAX_EPISODE_STEPS",
-    "MAX_OBSTACLES", "MAX_RANDOM_COVER", "Box", "Circle", "MovingCircle", "RandomSpec", "Scenario",
-    "ScenarioError", "builtin_names", "clearance", "load_scenario", "parse_scenario",
+    "MAX_OBSTACLES", "MAX_OBSTACLE_SPEED", "MAX_RANDOM_COVER", "Box", "Circle", "MovingCircle",
+    "RandomSpec", "Scenario", "ScenarioError", "builtin_names", "clearance", "load_scenario",
+    "parse_scenario",
 ]  # fmt: skip
 
 DEFAULT_COLLISION_DISTANCE = 0.7  # [m] the paper's Husky minimum collision distance
@@ -58,6 +59,7 @@ DEFAULT_COLLISION_DISTANCE = 0.7  # [m] the paper's Husky minimum collision dist
 MAX_ARENA_SIDE = 1000.0  # [m] 50 times the paper's 20 m arena
 MAX_OBSTACLES = 1000  # static + moving + random, per episode
 MAX_EPISODE_STEPS = 100_000  # control steps of 0.1 s: 2.8 h of robot time
+MAX_OBSTACLE_SPEED = 10.0  # [m/s] a sprinter; 10 Hz scans see it move 1 m between two
 MAX_RANDOM_COVER = 0.5  # the share of the free floor the random obstacles may cover on average
 
 
@@ -259,6 +261,8 @@ def _parse_moving(r: _Reader, item: Any, key: str, w: float, h: float) -> Moving
     )
     radius = r.number(m["radius"], f"{key}.radius", positive=True)
     speed = r.number(m["speed"], f"{key}.speed", nonneg=True)
+    if speed > MAX_OBSTACLE_SPEED:
+        r.fail(f"{key}.speed", f"{speed:g} m/s; at most {MAX_OBSTACLE_SPEED:g} m/s (LIMITS.md)")
     if ("waypoints" in m) == ("wander" in m):
         r.fail(key, "give exactly one of 'waypoints' or 'wander'")
 
