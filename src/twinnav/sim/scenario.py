@@ -36,7 +36,7 @@ import numpy as np
 
 from twinnav.errors import ScenarioError
 from twinnav.sim.geometry import surface_distance
-from twinnav.sim.layout import LAYOUT_TRIES, find_spawn, mean_random_area, sample_layout
+from twinnav.sim.layout import find_spawn, mean_random_area, sample_layout
 from twinnav.sim.shapes import (
     DEFAULT_GOAL_CLEARANCE,
     Box,
@@ -60,6 +60,7 @@ MAX_ARENA_SIDE = 1000.0  # [m] 50 times the paper's 20 m arena
 MAX_OBSTACLES = 1000  # static + moving + random, per episode
 MAX_EPISODE_STEPS = 100_000  # control steps of 0.1 s: 2.8 h of robot time
 MAX_OBSTACLE_SPEED = 10.0  # [m/s] a sprinter; 10 Hz scans see it move 1 m between two
+LOAD_LAYOUT_TRIES = 5  # obstacle placements a random spec must succeed within when loaded
 MAX_RANDOM_COVER = 0.5  # the share of the free floor the random obstacles may cover on average
 
 
@@ -349,13 +350,13 @@ def _check_random(r: _Reader, sc: Scenario) -> None:
         )
     if spec.obstacles:
         try:
-            sample_layout(sc, np.random.default_rng(0), tries=LAYOUT_TRIES)
+            sample_layout(sc, np.random.default_rng(0), tries=LOAD_LAYOUT_TRIES)
         except ScenarioError:
             r.fail(
                 "random",
                 f"no episode with {spec.obstacles} random obstacles and a start with "
-                f"{spec.robot_clearance:g} m clearance could be placed in {LAYOUT_TRIES} tries: "
-                "use fewer obstacles or smaller clearances",
+                f"{spec.robot_clearance:g} m clearance could be placed in {LOAD_LAYOUT_TRIES} "
+                "tries: use fewer obstacles or smaller clearances",
             )
 
 
