@@ -26,7 +26,7 @@ def eval_args(model, *extra):
 @pytest.mark.parametrize(
     "make, expected",
     [
-        (lambda d: d, "is a folder"),  # the folder itself
+        (lambda d: d, "names a folder"),  # the folder itself
         (lambda d: d / "no" / "such" / "r.json", "does not exist"),  # a missing parent
         (lambda d: d / "a-file" / "r.json", "is not a folder"),  # a parent that is a file
     ],
@@ -47,7 +47,7 @@ def test_twin_gif_and_log_paths_are_checked_before_the_mission(tiny_model, tmp_p
     for option in ("--gif", "--log"):
         rc = main(["twin", "--model", str(tiny_model), option, str(tmp_path)])
         line = one_line_error(capsys)
-        assert rc == 2 and option in line and "is a folder" in line
+        assert rc == 2 and option in line and "names a folder" in line
 
 
 def test_export_onnx_into_a_folder_is_one_line(tiny_model, tmp_path, capsys):
@@ -99,7 +99,7 @@ def test_a_report_folder_that_is_a_file_is_one_line(tiny_model, tmp_path, capsys
     f = tmp_path / "taken"
     f.write_text("x")
     rc = main(["demo", "--out", str(f), "--model", str(tiny_model)])
-    assert rc == 2 and "is a file" in one_line_error(capsys)
+    assert rc == 2 and "names a file" in one_line_error(capsys)
 
 
 @pytest.mark.parametrize(
@@ -113,4 +113,4 @@ def test_a_report_folder_that_is_a_file_is_one_line(tiny_model, tmp_path, capsys
 def test_sim_and_bench_output_paths_are_checked_first(tmp_path, capsys, argv):
     rc = main(argv + [str(tmp_path)])
     line = one_line_error(capsys)
-    assert rc == 2 and argv[-1] in line and "is a folder" in line
+    assert rc == 2 and argv[-1] in line and "names a folder" in line

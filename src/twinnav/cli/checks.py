@@ -8,59 +8,13 @@ option. Nothing here creates a file or a folder.
 
 from __future__ import annotations
 
-import os
 import socket
-import tempfile
 from collections.abc import Iterable
-from pathlib import Path
 
 from twinnav.errors import UserError
+from twinnav.outputs import check_output_file, check_output_folder
 from twinnav.robots.reality import load_profile
 from twinnav.sim.scenario import load_scenario
-
-
-def _probe_folder(folder: Path, option: str, shown: str) -> None:
-    """Refuse unless a file can be created in the existing ``folder`` (a real probe)."""
-    try:
-        with tempfile.TemporaryFile(dir=folder, prefix=".twinnav-probe-"):
-            pass
-    except OSError as e:
-        reason = e.strerror or str(e)
-        raise UserError(f"{option} {shown}: cannot write in {folder}: {reason}") from None
-
-
-def check_output_file(path: str | None, option: str) -> None:
-    """``path`` can be written as a file: not a folder, its folder exists and is writable."""
-    if path is None:
-        return
-    p = Path(path)
-    if path.endswith(("/", os.sep)) or p.is_dir():
-        raise UserError(f"{option} {path}: names a folder; give a file name")
-    parent = p.parent
-    if not parent.exists():
-        raise UserError(f"{option} {path}: folder {parent} does not exist")
-    if not parent.is_dir():
-        raise UserError(f"{option} {path}: {parent} is not a folder")
-    if p.exists() and not os.access(p, os.W_OK) and os.geteuid() != 0:
-        raise UserError(f"{option} {path}: the file is not writable")
-    _probe_folder(parent, option, path)
-
-
-def check_output_folder(path: str | None, option: str) -> None:
-    """``path`` is a folder or can become one: no file in the way, the nearest folder writable."""
-    if path is None:
-        return
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise UserError(f"{option} {path}: names a file, not a folder")
-    existing = p
-    while not existing.exists():
-        if existing.parent == existing:
-            break
-        existing = existing.parent
-    if existing.exists() and not existing.is_dir():
-        raise UserError(f"{option} {path}: {existing} is a file, not a folder")
-    _probe_folder(existing, option, path)
 
 
 def check_outputs(args, files: Iterable[str] = (), folders: Iterable[str] = ()) -> None:

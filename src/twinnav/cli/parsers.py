@@ -124,7 +124,7 @@ def add_eval(sub) -> None:
     s.add_argument("--json", type=v.text, help="write the report to this JSON file")
     s.add_argument("--log", type=v.text, help="record the missions to this MCAP file")
     _retrain_seconds(s, None)
-    add_ros2_arguments(s)  # where the robot is, with --robot ros2
+    add_ros2_arguments(s, v.domain_id, v.interface)  # where the robot is, with --robot ros2
     s.set_defaults(run="twinnav.cli.learning:evaluate")
 
 
@@ -154,7 +154,7 @@ def add_twin(sub) -> None:
         "--token", default=None, type=v.text, help="dashboard control token (default: random)"
     )
     s.add_argument("--no-token", action="store_true", help="no dashboard token (loopback only)")
-    add_ros2_arguments(s)
+    add_ros2_arguments(s, v.domain_id, v.interface)
     _retrain_seconds(s, None)
     s.set_defaults(run="twinnav.cli.missions:twin")
 

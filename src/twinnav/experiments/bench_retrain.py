@@ -35,8 +35,8 @@ import torch
 from twinnav.envs.core import NavCore
 from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import MissionHooks, load_pretrained, run_mission
-from twinnav.experiments.outputs import check_output_file
 from twinnav.io import write_json
+from twinnav.outputs import check_output_file
 from twinnav.twin.retrain import Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetySettings, collision_threshold
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 import importlib.util
 
 from twinnav.errors import UserError
-from twinnav.experiments.outputs import check_output_file
 from twinnav.io import write_json
+from twinnav.outputs import check_output_file
 
 
 def main(args) -> int:

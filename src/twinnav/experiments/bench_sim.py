@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 
-from twinnav.experiments.outputs import check_output_file
+from twinnav.outputs import check_output_file
 
 BATCH_SIZES = (1, 16, 256)
 

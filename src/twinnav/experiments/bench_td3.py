@@ -21,8 +21,8 @@ from twinnav.agent.config import TD3Config
 from twinnav.agent.td3 import TD3
 from twinnav.envs.lidar_nav import LidarNavEnv
 from twinnav.errors import UserError
-from twinnav.experiments.outputs import check_output_file
 from twinnav.io import write_json
+from twinnav.outputs import check_output_file
 
 FILL = 5_000
 

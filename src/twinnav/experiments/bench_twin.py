@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 
-from twinnav.experiments.outputs import check_output_file
 from twinnav.experiments.pretrained import load_pretrained
 from twinnav.io import write_json
+from twinnav.outputs import check_output_file
 from twinnav.robots.simulated import SimulatedRobot
 from twinnav.sim.scenario import load_scenario
 from twinnav.twin.runtime import TwinRuntime, TwinSettings

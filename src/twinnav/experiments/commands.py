@@ -24,10 +24,10 @@ from twinnav.experiments.missions import (
     run_mission,
     summarize_missions,
 )
-from twinnav.experiments.outputs import check_output_file
 from twinnav.experiments.recording import MissionRecorder
 from twinnav.human.operators import KeyboardHuman, ScriptedHuman
 from twinnav.io import write_json
+from twinnav.outputs import check_output_file
 from twinnav.robots.reality import load_profile
 from twinnav.robots.robot_sim import ros2_setup
 from twinnav.sim.scenario import Scenario, load_scenario

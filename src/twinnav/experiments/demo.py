@@ -21,9 +21,9 @@ from twinnav.experiments.missions import (
     rehearsal_buffers,
     run_mission,
 )
-from twinnav.experiments.outputs import check_report_folder
 from twinnav.experiments.recording import MissionRecorder
 from twinnav.io import write_json, write_text
+from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
 from twinnav.sim.scenario import load_scenario
 from twinnav.twin.retrain import RetrainSettings

@@ -30,9 +30,9 @@ from twinnav.experiments.missions import (
     rehearsal_buffers,
     run_mission,
 )
-from twinnav.experiments.outputs import check_report_folder
 from twinnav.experiments.stats import mean_ci, wilson
 from twinnav.io import atomic_write, write_json, write_text
+from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
 from twinnav.sim.render import Frame, draw, save_png
 from twinnav.sim.scenario import Box, Circle, load_scenario

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from twinnav.envs.lidar_nav import LidarNavEnv
-from twinnav.experiments.outputs import check_output_file
+from twinnav.outputs import check_output_file
 from twinnav.sim.render import save_gif, save_png
 
 MAX_GIF_FRAMES = 300

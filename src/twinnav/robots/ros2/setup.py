@@ -27,7 +27,7 @@ import signal
 import socket
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -42,12 +42,15 @@ _XML_NAME = re.compile(rf"^{XML_PREFIX}(\d+)-[A-Za-z0-9_]+\.xml$")
 _EXIT_SIGNALS = ("SIGTERM", "SIGHUP")
 
 
-def add_ros2_arguments(parser: argparse.ArgumentParser) -> None:
+def add_ros2_arguments(
+    parser: argparse.ArgumentParser, domain_id: Callable[[str], int] = int,
+    interface: Callable[[str], str] = str,
+) -> None:  # fmt: skip
     """``--domain-id``, ``--namespace``, ``--twist-stamped``, ``--loopback``/``--interface``,
-    ``--peer``: where the robot is on ROS 2."""
+    ``--peer``: where the robot is on ROS 2 (``domain_id``, ``interface``: the values' parsers)."""
     g = parser.add_argument_group("ROS 2 / DDS")
     g.add_argument(
-        "--domain-id", type=int, default=None,
+        "--domain-id", type=domain_id, default=None,
         help="ROS_DOMAIN_ID of the robot, 0..232 (default: $ROS_DOMAIN_ID, else 0)",
     )  # fmt: skip
     g.add_argument(
@@ -64,7 +67,7 @@ def add_ros2_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep DDS on this host: write and use a loopback-only Cyclone config (no multicast)",
     )  # fmt: skip
     where.add_argument(
-        "--interface", metavar="IFACE",
+        "--interface", metavar="IFACE", type=interface,
         help="bind DDS to this network interface (eth0, wlan0), multicast discovery unless --peer",
     )  # fmt: skip
     g.add_argument(
