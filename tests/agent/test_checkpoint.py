@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -184,10 +185,12 @@ class Crash(Exception):
 def crash_on(monkeypatch, should_crash):
     real = ckpt_mod.atomic_write
 
-    def flaky(path, payload):
+    @contextlib.contextmanager
+    def flaky(path, mode="wb"):
         if should_crash(Path(path)):
             raise Crash(f"killed while writing {Path(path).name}")
-        return real(path, payload)
+        with real(path, mode) as f:
+            yield f
 
     monkeypatch.setattr(ckpt_mod, "atomic_write", flaky)
 

@@ -22,21 +22,19 @@ Reading never unpickles (no ``torch.load``, ``allow_pickle=False``), never write
 sha256 of every file against ``meta.json`` and every tensor's name and shape against the
 config, and turns every failure into one :class:`CheckpointError` naming the path and reason.
 
-The shipped policy (:func:`save_policy` / :func:`load_policy`) is ONE safetensors file: the actor's
-tensors, with config, meta and a sha256 of the tensor data in the header's metadata.
+The shipped policy (:func:`save_policy` / :func:`load_policy`, in :mod:`twinnav.agent.policy_file`,
+re-exported here) is ONE safetensors file; the pickle-free tensor format both use is in
+:mod:`twinnav.agent.tensorfiles`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import os
-import platform
 import re
 import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,27 +44,38 @@ import numpy as np
 import safetensors.torch
 import torch
 
-import twinnav
-from twinnav.agent.config import ConfigError, TD3Config
-from twinnav.agent.networks import Actor
-from twinnav.agent.td3 import TD3, actor_act
+from twinnav.agent.config import TD3Config
+from twinnav.agent.policy_file import Policy, load_policy, save_policy
+from twinnav.agent.td3 import TD3
+from twinnav.agent.tensorfiles import (
+    CHECKPOINT_FORMAT,
+    FORMAT_VERSION,
+    POLICY_FORMAT,
+    check_tensors,
+    json_loads,
+    pack_state,
+    parse_config,
+    parse_dims,
+    parse_safetensors,
+    read_bytes,
+    sha256_file,
+    unpack_state,
+    versions,
+)
 from twinnav.errors import CheckpointError
+from twinnav.io import atomic_write
 
 __all__ = [
     "Checkpoint",
     "CheckpointError",
     "Policy",
-    "atomic_write",
+    "checkpoint_folders",
     "latest_checkpoint",
     "load_checkpoint",
     "load_policy",
     "save_checkpoint",
     "save_policy",
 ]
-
-CHECKPOINT_FORMAT = "twinnav-td3-checkpoint"
-POLICY_FORMAT = "twinnav-td3-policy"
-FORMAT_VERSION = 1
 
 MODEL_FILE = "model.safetensors"
 OPTIM_FILE = "optim.safetensors"
@@ -99,22 +108,6 @@ class Checkpoint:
     """All of ``meta.json``: versions, dims, counters, file hashes."""
 
 
-@dataclass
-class Policy:
-    """A shipped actor: what :func:`load_policy` returns."""
-
-    path: Path
-    actor: Actor
-    config: TD3Config
-    meta: dict[str, Any]
-    obs_dim: int
-    act_dim: int
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic action(s) in [-1, 1] for ``(obs_dim,)`` or ``(B, obs_dim)``."""
-        return actor_act(self.actor, obs, next(self.actor.parameters()).device)
-
-
 # --- atomic files -------------------------------------------------------------------------------
 
 
@@ -132,161 +125,21 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-def atomic_write(path: str | os.PathLike[str], payload: bytes | Callable[[IO[bytes]], None]) -> str:
-    """Write ``payload`` (bytes, or a function writing to a binary file) to ``path`` atomically.
-
-    The data goes to a temporary file in the same folder, is fsynced, then ``os.replace``-d over
-    ``path``; readers see the old file or the new one, never a part. Returns the sha256 (hex).
-    """
-    path = Path(path)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            if isinstance(payload, bytes | bytearray | memoryview):
-                f.write(payload)
-            else:
-                payload(f)
-            f.flush()
-            os.fsync(f.fileno())
-        digest = hashlib.sha256(payload).hexdigest() if not callable(payload) else _sha256(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+def _put(path: Path, payload: bytes | Callable[[IO[bytes]], None]) -> str:
+    """Write ``payload`` (bytes, or a function writing to a binary file) with
+    :func:`twinnav.io.atomic_write`, make the rename durable; return the file's sha256 (hex)."""
+    with atomic_write(path) as f:
+        if isinstance(payload, bytes | bytearray | memoryview):
+            f.write(payload)
+        else:
+            payload(f)
     _fsync_dir(path.parent)
-    return digest
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-# --- nested state <-> (JSON skeleton, flat tensors) -----------------------------------------------
-
-
-def _flatten(obj: Any, tensors: dict[str, torch.Tensor]) -> Any:
-    """A JSON skeleton of ``obj`` whose tensors/arrays move into ``tensors`` under ``t<i>`` keys."""
-    if isinstance(obj, torch.Tensor):
-        key = f"t{len(tensors)}"
-        tensors[key] = obj.detach().to("cpu", copy=True).contiguous()
-        return {"__tensor__": key}
-    if isinstance(obj, np.ndarray):
-        if obj.dtype.hasobject:
-            raise TypeError("numpy arrays of Python objects cannot be stored without pickle")
-        key = f"t{len(tensors)}"
-        raw = np.ascontiguousarray(obj)
-        tensors[key] = torch.frombuffer(bytearray(raw.tobytes()), dtype=torch.uint8)
-        return {"__ndarray__": key, "dtype": raw.dtype.str, "shape": list(raw.shape)}
-    if isinstance(obj, dict):
-        items = []
-        for k, v in obj.items():
-            if not isinstance(k, str | int) or isinstance(k, bool):
-                raise TypeError(f"dict key {k!r} is neither str nor int")
-            items.append([k, _flatten(v, tensors)])
-        return {"__dict__": items}
-    if isinstance(obj, list | tuple):
-        tag = "__tuple__" if isinstance(obj, tuple) else "__list__"
-        return {tag: [_flatten(v, tensors) for v in obj]}
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if obj is None or isinstance(obj, bool | int | float | str):
-        return obj
-    raise TypeError(f"cannot store a {type(obj).__name__} without pickle")
-
-
-def _unflatten(node: Any, tensors: dict[str, torch.Tensor]) -> Any:
-    if isinstance(node, dict):
-        if "__tensor__" in node:
-            return tensors[node["__tensor__"]]
-        if "__ndarray__" in node:
-            raw = tensors[node["__ndarray__"]].numpy().tobytes()
-            return np.frombuffer(raw, dtype=np.dtype(node["dtype"])).reshape(node["shape"]).copy()
-        if "__dict__" in node:
-            return {k: _unflatten(v, tensors) for k, v in node["__dict__"]}
-        if "__tuple__" in node:
-            return tuple(_unflatten(v, tensors) for v in node["__tuple__"])
-        if "__list__" in node:
-            return [_unflatten(v, tensors) for v in node["__list__"]]
-        raise ValueError(f"unknown node {sorted(node)}")
-    return node
-
-
-def _pack(obj: Any, metadata: dict[str, str] | None = None) -> bytes:
-    """Nested state as safetensors bytes, its skeleton in the header metadata under 'index'."""
-    tensors: dict[str, torch.Tensor] = {}
-    index = _flatten(obj, tensors)
-    metadata = {**(metadata or {}), "index": json.dumps(index)}
-    return safetensors.torch.save(tensors, metadata=metadata)
-
-
-def _unpack(data: bytes) -> Any:
-    tensors, metadata = _parse_safetensors(data)
-    return _unflatten(json.loads(metadata["index"]), tensors)
-
-
-# --- reading safetensors without trusting them --------------------------------------------------
-
-_PICKLE_REASON = (
-    "is a pickle or torch.save file, not safetensors; refusing to load it "
-    "(unpickling can run arbitrary code)"
-)
-
-
-def _parse_safetensors(data: bytes) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
-    """(tensors, header metadata) of safetensors bytes; ValueError with a reason otherwise."""
-    if data[:1] == b"\x80" or data[:4] == b"PK\x03\x04":
-        raise ValueError(_PICKLE_REASON)
-    if len(data) < 8:
-        raise ValueError(f"truncated or not a safetensors file ({len(data)} bytes)")
-    n = int.from_bytes(data[:8], "little")
-    if n > len(data) - 8 or data[8:9] != b"{":
-        raise ValueError("not a safetensors file or truncated header (bad header length)")
-    try:
-        header = json.loads(data[8 : 8 + n])
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise ValueError("not a safetensors file (header is not JSON)") from None
-    if not isinstance(header, dict):
-        raise ValueError("not a safetensors file (header is not a JSON object)")
-    try:
-        tensors = safetensors.torch.load(data)
-    except Exception as exc:  # safetensors raises its own error type on any damage
-        raise ValueError(f"truncated or corrupt safetensors data ({exc})") from None
-    metadata = header.get("__metadata__") or {}
-    return tensors, metadata
-
-
-def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise CheckpointError(path, "file is missing") from None
-    except OSError as exc:
-        raise CheckpointError(path, f"cannot read: {exc.strerror or exc}") from None
-
-
-def _json_loads(path: Path, data: bytes) -> Any:
-    try:
-        return json.loads(data)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CheckpointError(path, f"not valid JSON ({exc})") from None
+    if isinstance(payload, bytes | bytearray | memoryview):
+        return hashlib.sha256(payload).hexdigest()
+    return sha256_file(path)
 
 
 # --- save ---------------------------------------------------------------------------------------
-
-
-def _versions() -> dict[str, str]:
-    return {
-        "twinnav": twinnav.__version__,
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-        "safetensors": getattr(safetensors, "__version__", "unknown"),
-        "python": platform.python_version(),
-    }
 
 
 def _check_architecture(path: Path, agent: TD3, config: TD3Config) -> None:
@@ -390,7 +243,7 @@ def save_checkpoint(
         files: dict[str, dict[str, Any]] = {}
 
         def put(name: str, payload: bytes | Callable[[IO[bytes]], None]) -> None:
-            digest = atomic_write(tmp / name, payload)
+            digest = _put(tmp / name, payload)
             files[name] = {"sha256": digest, "bytes": (tmp / name).stat().st_size}
 
         model_meta = {
@@ -399,16 +252,16 @@ def save_checkpoint(
             "act_dim": str(agent.act_dim),
         }
         put(MODEL_FILE, safetensors.torch.save(_model_tensors(agent), metadata=model_meta))
-        put(OPTIM_FILE, _pack(_training_state(agent), {"format": CHECKPOINT_FORMAT}))
+        put(OPTIM_FILE, pack_state(_training_state(agent), {"format": CHECKPOINT_FORMAT}))
         put(CONFIG_FILE, json.dumps(config.to_dict(), indent=2, sort_keys=True).encode())
         if arrays:
             put(BUFFERS_FILE, _npz_writer(arrays))
         if rng_state is not None:
-            put(RNG_FILE, _pack(rng_state, {"format": CHECKPOINT_FORMAT}))
+            put(RNG_FILE, pack_state(rng_state, {"format": CHECKPOINT_FORMAT}))
         info = {
             "format": CHECKPOINT_FORMAT,
             "format_version": FORMAT_VERSION,
-            "versions": _versions(),
+            "versions": versions(),
             "obs_dim": agent.obs_dim,
             "act_dim": agent.act_dim,
             "seed": config.seed,
@@ -417,11 +270,11 @@ def save_checkpoint(
             "meta": json.loads(meta_text),
             "files": files,
         }
-        atomic_write(tmp / META_FILE, json.dumps(info, indent=2, sort_keys=True).encode())
+        _put(tmp / META_FILE, json.dumps(info, indent=2, sort_keys=True).encode())
         _fsync_dir(tmp)
         os.replace(tmp, final)
         _fsync_dir(run)
-        atomic_write(run / LATEST_FILE, f"{final.name}\n".encode())
+        _put(run / LATEST_FILE, f"{final.name}\n".encode())
     except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         with contextlib.suppress(CheckpointError, OSError):
@@ -438,47 +291,6 @@ def save_checkpoint(
     return final
 
 
-def save_policy(
-    path: str | os.PathLike[str], agent: TD3 | Actor, config: TD3Config, meta: dict[str, Any]
-) -> Path:
-    """Write the actor alone, with config and meta, as one small safetensors file (atomic)."""
-    path = Path(path)
-    actor = agent.actor if isinstance(agent, TD3) else agent
-    if not isinstance(config, TD3Config):
-        raise CheckpointError(path, f"config must be a TD3Config, got {type(config).__name__}")
-    if tuple(config.hidden) != tuple(actor.hidden):
-        raise CheckpointError(path, f"config hidden={config.hidden} but actor has {actor.hidden}")
-    tensors = {k: v.detach().to("cpu").contiguous() for k, v in actor.state_dict().items()}
-    try:
-        metadata = {
-            "format": POLICY_FORMAT,
-            "format_version": str(FORMAT_VERSION),
-            "obs_dim": str(actor.obs_dim),
-            "act_dim": str(actor.act_dim),
-            "config": json.dumps(config.to_dict(), sort_keys=True),
-            "meta": json.dumps(meta),
-            "versions": json.dumps(_versions()),
-            "tensors_sha256": _tensors_digest(tensors),
-        }
-    except (TypeError, ValueError) as exc:
-        raise CheckpointError(path, f"meta is not JSON-serialisable ({exc})") from None
-    try:
-        atomic_write(path, safetensors.torch.save(tensors, metadata=metadata))
-    except OSError as exc:
-        raise CheckpointError(path, f"cannot write: {exc}") from None
-    return path
-
-
-def _tensors_digest(tensors: dict[str, torch.Tensor]) -> str:
-    """sha256 over names, dtypes, shapes and bytes of ``tensors`` in name order."""
-    h = hashlib.sha256()
-    for name in sorted(tensors):
-        t = tensors[name].contiguous()
-        h.update(f"{name}|{t.dtype}|{list(t.shape)}|".encode())
-        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
-    return h.hexdigest()
-
-
 # --- load ---------------------------------------------------------------------------------------
 
 
@@ -491,6 +303,15 @@ def latest_checkpoint(directory: str | os.PathLike[str]) -> Path | None:
     if not _CKPT_NAME.fullmatch(name):
         raise CheckpointError(pointer, f"does not name a checkpoint folder: {name[:60]!r}")
     return Path(directory) / name
+
+
+def checkpoint_folders(directory: str | os.PathLike[str]) -> list[Path]:
+    """The run folder's checkpoint folders ``ckpt-<n>`` (no unfinished ``.tmp``), newest first."""
+    run = Path(directory)
+    if not run.is_dir():
+        return []
+    found = [(int(m.group(1)), c) for c in run.iterdir() if (m := _CKPT_NAME.fullmatch(c.name))]
+    return [c for _, c in sorted(found, reverse=True) if c.is_dir()]
 
 
 def load_checkpoint(path: str | os.PathLike[str], device: str = "cpu") -> Checkpoint:
@@ -526,7 +347,7 @@ def load_checkpoint(path: str | os.PathLike[str], device: str = "cpu") -> Checkp
 
 def _load_folder(folder: Path, device: str) -> Checkpoint:
     meta_path = folder / META_FILE
-    info = _json_loads(meta_path, _read_bytes(meta_path))
+    info = json_loads(meta_path, read_bytes(meta_path))
     if not isinstance(info, dict) or info.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(meta_path, "not a twinnav checkpoint (wrong or no format key)")
     if info.get("format_version") != FORMAT_VERSION:
@@ -540,7 +361,7 @@ def _load_folder(folder: Path, device: str) -> Checkpoint:
 
     def read_verified(name: str) -> bytes:
         file = folder / name
-        data = _read_bytes(file)
+        data = read_bytes(file)
         expected = files[name]
         if len(data) != expected.get("bytes"):
             raise CheckpointError(
@@ -551,25 +372,25 @@ def _load_folder(folder: Path, device: str) -> Checkpoint:
         return data
 
     config_path = folder / CONFIG_FILE
-    config_dict = _json_loads(config_path, read_verified(CONFIG_FILE))
-    config = _parse_config(config_path, config_dict, device)
-    obs_dim, act_dim = _dims(meta_path, info.get("obs_dim"), info.get("act_dim"))
+    config_dict = json_loads(config_path, read_verified(CONFIG_FILE))
+    config = parse_config(config_path, config_dict, device)
+    obs_dim, act_dim = parse_dims(meta_path, info.get("obs_dim"), info.get("act_dim"))
 
     model_path = folder / MODEL_FILE
     try:
-        tensors, _ = _parse_safetensors(read_verified(MODEL_FILE))
+        tensors, _ = parse_safetensors(read_verified(MODEL_FILE))
     except ValueError as exc:
         raise CheckpointError(model_path, str(exc)) from None
     agent = _new_agent(model_path, obs_dim, act_dim, config)
     state = agent.state_dict()
     expected = {f"{m}.{k}": v for m in _MODULES for k, v in state[m].items()}
-    _check_tensors(model_path, tensors, expected)
+    check_tensors(model_path, tensors, expected)
     for m in _MODULES:
         state[m] = {k: tensors[f"{m}.{k}"] for k in state[m]}
 
     optim_path = folder / OPTIM_FILE
     try:
-        state.update(_unpack(read_verified(OPTIM_FILE)))
+        state.update(unpack_state(read_verified(OPTIM_FILE)))
         agent.load_state_dict(state)
     except CheckpointError:
         raise
@@ -582,28 +403,10 @@ def _load_folder(folder: Path, device: str) -> Checkpoint:
     rng_state = None
     if RNG_FILE in files:
         try:
-            rng_state = _unpack(read_verified(RNG_FILE))
+            rng_state = unpack_state(read_verified(RNG_FILE))
         except ValueError as exc:
             raise CheckpointError(folder / RNG_FILE, str(exc)) from None
     return Checkpoint(folder, agent, config, info.get("meta") or {}, arrays, rng_state, info)
-
-
-def _parse_config(path: Path, data: Any, device: str) -> TD3Config:
-    try:
-        config = TD3Config.from_dict(data)
-        return dataclasses.replace(config, device=device)
-    except ConfigError as exc:
-        raise CheckpointError(path, f"invalid config: {exc}") from None
-
-
-def _dims(path: Path, obs_dim: Any, act_dim: Any) -> tuple[int, int]:
-    try:
-        o, a = int(obs_dim), int(act_dim)
-    except (TypeError, ValueError):
-        raise CheckpointError(path, f"bad obs_dim/act_dim {obs_dim!r}/{act_dim!r}") from None
-    if o < 1 or a < 1:
-        raise CheckpointError(path, f"bad obs_dim/act_dim {o}/{a}")
-    return o, a
 
 
 def _new_agent(path: Path, obs_dim: int, act_dim: int, config: TD3Config) -> TD3:
@@ -613,27 +416,6 @@ def _new_agent(path: Path, obs_dim: int, act_dim: int, config: TD3Config) -> TD3
         raise CheckpointError(path, f"cannot build the agent: {exc}") from None
 
 
-def _check_tensors(
-    path: Path, found: dict[str, torch.Tensor], expected: dict[str, torch.Tensor]
-) -> None:
-    missing = sorted(set(expected) - set(found))
-    if missing:
-        raise CheckpointError(path, f"missing tensors {missing[:4]} (does the config match?)")
-    extra = sorted(set(found) - set(expected))
-    if extra:
-        raise CheckpointError(path, f"unexpected tensors {extra[:4]} (does the config match?)")
-    for name, want in expected.items():
-        got = found[name]
-        if got.dtype != want.dtype:
-            raise CheckpointError(path, f"tensor {name} is {got.dtype}, expected {want.dtype}")
-        if got.shape != want.shape:
-            raise CheckpointError(
-                path,
-                f"tensor {name} has shape {list(got.shape)}, the config expects "
-                f"{list(want.shape)} (config does not match the model)",
-            )
-
-
 def _load_npz(path: Path, expected: dict[str, Any]) -> dict[str, np.ndarray]:
     try:
         size = path.stat().st_size
@@ -641,7 +423,7 @@ def _load_npz(path: Path, expected: dict[str, Any]) -> dict[str, np.ndarray]:
             raise CheckpointError(
                 path, f"truncated or changed: {size} bytes, meta.json says {expected.get('bytes')}"
             )
-        if _sha256(path) != expected.get("sha256"):
+        if sha256_file(path) != expected.get("sha256"):
             raise CheckpointError(path, "sha256 mismatch with meta.json (corrupt or tampered)")
         with np.load(path, allow_pickle=False) as npz:
             return {name: npz[name] for name in npz.files}
@@ -651,41 +433,6 @@ def _load_npz(path: Path, expected: dict[str, Any]) -> dict[str, np.ndarray]:
         raise CheckpointError(path, "file is missing") from None
     except Exception as exc:
         raise CheckpointError(path, f"unreadable arrays: {exc}") from None
-
-
-def _read_policy(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, str]]:
-    data = _read_bytes(path)
-    try:
-        tensors, metadata = _parse_safetensors(data)
-    except ValueError as exc:
-        raise CheckpointError(path, str(exc)) from None
-    fmt = metadata.get("format")
-    if fmt == CHECKPOINT_FORMAT:
-        raise CheckpointError(path, "is one file of a checkpoint folder; load the folder instead")
-    if fmt != POLICY_FORMAT:
-        raise CheckpointError(path, f"not a twinnav policy file (format {fmt!r})")
-    if metadata.get("tensors_sha256") != _tensors_digest(tensors):
-        raise CheckpointError(path, "tensor data sha256 mismatch (corrupt or tampered)")
-    return tensors, metadata
-
-
-def load_policy(path: str | os.PathLike[str], device: str = "cpu") -> Policy:
-    """Read a file written by :func:`save_policy`; failures raise :class:`CheckpointError`."""
-    path = Path(path)
-    try:
-        tensors, metadata = _read_policy(path)
-        config = _parse_config(path, _json_loads(path, metadata.get("config", "").encode()), device)
-        obs_dim, act_dim = _dims(path, metadata.get("obs_dim"), metadata.get("act_dim"))
-        meta = _json_loads(path, metadata.get("meta", "{}").encode())
-        actor = Actor(obs_dim, act_dim, config.hidden)
-        _check_tensors(path, tensors, actor.state_dict())
-        actor.load_state_dict(tensors)
-        actor.requires_grad_(False).to(config.device)
-        return Policy(path, actor, config, meta, obs_dim, act_dim)
-    except CheckpointError:
-        raise
-    except Exception as exc:
-        raise CheckpointError(path, f"unreadable: {type(exc).__name__}: {exc}") from None
 
 
 def _checkpoint_from_policy(path: Path, device: str) -> Checkpoint:

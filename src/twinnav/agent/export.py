@@ -16,9 +16,9 @@ from pathlib import Path
 
 import torch
 
-from twinnav.agent.checkpoint import atomic_write
 from twinnav.agent.networks import Actor
 from twinnav.agent.td3 import TD3
+from twinnav.io import atomic_write
 
 __all__ = ["ONNX_OPSET", "export_onnx"]
 
@@ -54,5 +54,6 @@ def export_onnx(
             dynamo=False,
         )
     path = Path(path)
-    atomic_write(path, buffer.getvalue())
+    with atomic_write(path) as f:
+        f.write(buffer.getvalue())
     return path
