@@ -156,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", required=True, help="run folder, e.g. runs/NAME")
     s.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
+    s.add_argument(
+        "--restart", action="store_true", help="start over: move the old run in --out aside first"
+    )
     s.add_argument("--config", help="JSON file of TD3Config fields overriding the defaults")
     s.add_argument("--device", default=None, help="torch device: cpu (default) or cuda")
     s.add_argument("--minutes", type=float, default=None, help="stop after this wall time")

@@ -13,12 +13,31 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
+import torch
+
 from twinnav.errors import ConfigError
 
-__all__ = ["ConfigError", "TD3Config"]
+__all__ = [
+    "ConfigError",
+    "MAX_TORCH_THREADS",
+    "MEMORY_FRACTION",
+    "TD3Config",
+    "buffer_bytes",
+    "check_fits_machine",
+    "machine_memory_bytes",
+    "network_bytes",
+]
+
+MAX_TORCH_THREADS = 256
+"""Largest ``torch_threads`` accepted (far more than any CPU here; huge values crash torch)."""
+MEMORY_FRACTION = 0.5
+"""A config whose networks and buffers would take more than this fraction of the machine's
+physical memory is refused before anything is allocated."""
+DEVICE_TYPES = ("cpu", "cuda", "mps")
 
 
 @dataclass(frozen=True, slots=True)
@@ -154,6 +173,10 @@ def _check_type(name: str, value: Any, kind: str) -> Any:
             return None
         kind = "int"
     if kind == "int":
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"TD3Config.{name}: must be finite, got {value!r}")
+        if isinstance(value, float) and value.is_integer():
+            raise fail(f"an integer (write {int(value)}, not {value!r})")
         if isinstance(value, bool) or not isinstance(value, int):
             raise fail("an integer")
         return int(value)
@@ -196,12 +219,12 @@ def _positive(v: float) -> str | None:
 
 
 def _device(v: str) -> str | None:
-    import torch
-
     try:
-        torch.device(v)
+        device = torch.device(v)
     except (RuntimeError, ValueError):
         return "is not a torch device name"
+    if device.type not in DEVICE_TYPES:
+        return f"must be one of {', '.join(DEVICE_TYPES)} (optionally with an index, 'cuda:1')"
     return None
 
 
@@ -225,8 +248,87 @@ _RANGES = {
     "critic": lambda v: None if v in ("split", "concat") else "must be 'split' or 'concat'",
     "priority_fraction": _in_closed(0, 1),
     "device": _device,
-    "torch_threads": lambda v: None if v is None or v >= 1 else "must be >= 1 or None",
+    "torch_threads": lambda v: (
+        None
+        if v is None or 1 <= v <= MAX_TORCH_THREADS
+        else f"must be >= 1 and <= {MAX_TORCH_THREADS}, or null"
+    ),
     "bc_weight_start": _at_least(0),
     "bc_decay_updates": _at_least(1),
     "seed": _in_closed(0, 2**63 - 1),
 }
+
+
+# --- what this machine can hold ----------------------------------------------------------------
+
+_FLOAT = 4  # bytes of a float32
+
+
+def network_bytes(config: TD3Config, obs_dim: int, act_dim: int) -> int:
+    """Bytes the actor, both critics, their targets, gradients and Adam moments take (float32)."""
+    h1, h2 = config.hidden
+    actor = obs_dim * h1 + h1 + h1 * h2 + h2 + h2 * act_dim + act_dim
+    if config.critic == "concat":
+        one = (obs_dim + act_dim) * h1 + h1 + h1 * h2 + h2 + h2 + 1
+    else:
+        one = obs_dim * h1 + h1 + h1 * h2 + h2 + act_dim * h2 + h2 + 1
+    # online + target + gradient + two Adam moments per parameter
+    return 5 * _FLOAT * (actor + 2 * one)
+
+
+def buffer_bytes(config: TD3Config, obs_dim: int, act_dim: int) -> int:
+    """Bytes of the full replay and prioritized buffers (transitions, flags, sum and min trees)."""
+    row = _FLOAT * (2 * obs_dim + act_dim + 2) + 1
+    tree = 2 * 2 * 8  # sum and min tree, float64, about 2 nodes per leaf
+    return config.replay_size * row + config.priority_size * (row + tree)
+
+
+def machine_memory_bytes() -> int:
+    """Physical memory of this machine (0 where the platform does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return 0
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:,.1f} GiB" if n < 2**40 else f"{n / 2**40:,.1f} TiB"
+
+
+def check_fits_machine(
+    config: TD3Config, obs_dim: int, act_dim: int, buffers: bool = False
+) -> None:
+    """Raise :class:`ConfigError` naming the key if ``config`` cannot run here: a device this
+    machine lacks, or networks (and, with ``buffers``, replay buffers) that would need more than
+    :data:`MEMORY_FRACTION` of its physical memory. Nothing is allocated."""
+    device = torch.device(config.device)
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        index = device.index or 0
+        if index >= count:
+            have = f"{count} CUDA device(s)" if count else "no CUDA device"
+            raise ConfigError(
+                f"TD3Config.device: {config.device!r} is not here (this machine has {have})"
+            )
+    if device.type == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(f"TD3Config.device: {config.device!r} is not available on this machine")
+    total = machine_memory_bytes()
+    if not total:
+        return
+    limit = MEMORY_FRACTION * total
+    nets = network_bytes(config, obs_dim, act_dim)
+    if nets > limit:
+        raise ConfigError(
+            f"TD3Config.hidden: {list(config.hidden)} needs {_gib(nets)} for the networks and "
+            f"their optimizer, over the limit of {_gib(limit)} ({MEMORY_FRACTION:.0%} of this "
+            f"machine's {_gib(total)})"
+        )
+    if buffers:
+        bufs = buffer_bytes(config, obs_dim, act_dim)
+        if nets + bufs > limit:
+            key = "replay_size" if config.replay_size >= config.priority_size else "priority_size"
+            raise ConfigError(
+                f"TD3Config.{key}: replay_size={config.replay_size:,} and priority_size="
+                f"{config.priority_size:,} need {_gib(bufs)} when full, over the limit of "
+                f"{_gib(limit)} ({MEMORY_FRACTION:.0%} of this machine's {_gib(total)})"
+            )

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from twinnav.agent.config import TD3Config
+from twinnav.agent.config import TD3Config, check_fits_machine
 from twinnav.agent.networks import Actor, TwinCritic
 
 __all__ = ["TD3", "actor_act"]
@@ -69,6 +69,7 @@ class TD3:
     def __init__(self, obs_dim: int, act_dim: int, config: TD3Config | None = None) -> None:
         self.config = config = config if config is not None else TD3Config()
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        check_fits_machine(config, self.obs_dim, self.act_dim)
         if config.torch_threads is not None:
             torch.set_num_threads(config.torch_threads)  # process-wide, by request
         self.device = torch.device(config.device)

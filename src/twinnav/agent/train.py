@@ -8,7 +8,10 @@ default). The baseline performs as many updates after an episode as the episode 
 
 A run folder holds ``metrics.csv`` (one row per finished episode), ``eval.csv`` (periodic
 deterministic evaluation on the test scenarios), ``rewards.png`` (the paper's training figure)
-and checkpoints (see :mod:`twinnav.agent.checkpoint`); ``resume=True`` continues from the last one.
+and checkpoints (see :mod:`twinnav.agent.checkpoint`), written every ``checkpoint_every``
+episodes and every ``checkpoint_minutes`` of wall time. A folder that already holds a run is
+refused unless ``resume=True`` (continue from the newest valid checkpoint, logs cut back to it)
+or ``restart=True`` (the old run is moved aside); see :mod:`twinnav.agent.runfolder`.
 ``best/`` holds the agent (no buffers) at its best periodic evaluation on the training scenario.
 """
 
@@ -16,7 +19,8 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
+import importlib.util
+import math
 import sys
 import time
 from collections import deque
@@ -27,11 +31,15 @@ import numpy as np
 import torch
 
 from twinnav.agent.buffers import MixedSampler, PrioritizedBuffer, ReplayBuffer
-from twinnav.agent.config import TD3Config
+from twinnav.agent.checkpoint import Checkpoint, save_checkpoint
+from twinnav.agent.config import TD3Config, check_fits_machine
+from twinnav.agent.runfolder import newest_valid_checkpoint, prepare_run_folder, truncate_log
 from twinnav.agent.td3 import TD3
 from twinnav.envs.config import NavConfig
+from twinnav.envs.rollout import run_episodes, summarize
 from twinnav.envs.vector import LidarNavVectorEnv
-from twinnav.io import atomic_write
+from twinnav.errors import CheckpointError, ConfigError
+from twinnav.io import atomic_write, write_json
 
 TEST_SCENARIOS = ("test-static", "test-close", "test-dense", "test-dynamic")
 
@@ -65,6 +73,8 @@ class TrainSettings:
     """Test scenarios also evaluated (one deterministic episode each)."""
     checkpoint_every: int = 100
     """Checkpoint every this many episodes (and at the end, and on Ctrl-C)."""
+    checkpoint_minutes: float = 5.0
+    """Also checkpoint after this much wall time since the last one (a kill loses at most it)."""
     max_minutes: float | None = None
     """Stop after this much wall-clock time."""
     target_success: float | None = None
@@ -73,7 +83,53 @@ class TrainSettings:
     """Overrides of :class:`~twinnav.envs.config.NavConfig`."""
 
 
+MAX_ENVS = 4096
+"""Most worlds stepped in parallel (each costs memory and a share of every step)."""
+
+
+def check_settings(s: TrainSettings) -> None:
+    """Raise :class:`ConfigError` naming the field for a value training cannot run with."""
+
+    def count(name: str, lo: int, hi: int = 2**62) -> None:
+        v = getattr(s, name)
+        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+            raise ConfigError(
+                f"TrainSettings.{name}: must be an integer in [{lo}, {hi}], got {v!r}"
+            )
+
+    def number(name: str, lo: float, hi: float = math.inf, optional: bool = False) -> None:
+        v = getattr(s, name)
+        if optional and v is None:
+            return
+        ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+        if not ok or not lo <= v <= hi:
+            raise ConfigError(
+                f"TrainSettings.{name}: must be a finite number in [{lo}, {hi}], got {v!r}"
+            )
+
+    count("episodes", 0)
+    count("envs", 1, MAX_ENVS)
+    count("seed", 0, 2**32 - 1)
+    count("greedy_envs", 0, s.envs)
+    count("learning_starts", 0)
+    count("eval_every", 0)
+    count("eval_episodes", 1, 10_000)
+    count("checkpoint_every", 1)
+    number("utd", 0.0, 1000.0)
+    number("checkpoint_minutes", 0.0)
+    number("max_minutes", 0.0, optional=True)
+    number("target_success", 0.0, 1.0, optional=True)
+    if not isinstance(s.nav, dict):
+        raise ConfigError(f"TrainSettings.nav: must be a dict of NavConfig fields, got {s.nav!r}")
+
+
 class Trainer:
+    """One training run in folder ``out``: builds worlds, agent and buffers; :meth:`run` trains.
+
+    Bad settings, a config this machine cannot hold, or a folder that already holds a run (unless
+    ``resume`` or ``restart``) are refused before anything is built or written.
+    """
+
     def __init__(
         self,
         out: str | Path,
@@ -81,19 +137,23 @@ class Trainer:
         config: TD3Config,
         resume: bool = False,
         log=None,
+        restart: bool = False,
     ):
         self.out = Path(out)
         self.s = settings
-        if not 0 <= settings.greedy_envs <= settings.envs:
-            raise ValueError(
-                f"greedy_envs must be in [0, envs] = [0, {settings.envs}], "
-                f"got {settings.greedy_envs}"
-            )
         self.cfg = config
         self.log = log or (lambda msg: print(msg, file=sys.stderr))
-        self.nav = NavConfig.from_dict(settings.nav)
-        self.vec = LidarNavVectorEnv(settings.envs, settings.scenario, self.nav)
+        check_settings(settings)
+        try:
+            self.nav = NavConfig.from_dict(settings.nav)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"TrainSettings.nav: {exc}") from None
         obs_dim = self.nav.obs_dim
+        check_fits_machine(config, obs_dim, 2, buffers=True)
+        moved = prepare_run_folder(self.out, resume, restart)
+        if moved is not None:
+            self.log(f"moved the old run {self.out} aside to {moved}")
+        self.vec = LidarNavVectorEnv(settings.envs, settings.scenario, self.nav)
         torch.manual_seed(config.seed)
         self.agent = TD3(obs_dim, 2, config)
         self.replay = ReplayBuffer(config.replay_size, obs_dim, 2)
@@ -109,41 +169,45 @@ class Trainer:
         self.history = deque(maxlen=100)  # (success, return) of recent episodes
         self.best_eval = None
         self.obs = None
-        self.tb = _tensorboard(self.out)
+        self.tb = None
+        self._update_credit = 0.0
         if resume:
             self._resume()
 
     # -- checkpoints ---------------------------------------------------------------------------
 
-    def _resume(self) -> None:
-        from twinnav.agent.checkpoint import CheckpointError, load_checkpoint
-
-        try:
-            ck = load_checkpoint(self.out)
-        except CheckpointError as e:
-            if "no checkpoint" in str(e).lower() or not (self.out / "latest").exists():
-                self.log(f"no checkpoint in {self.out}; starting fresh")
-                return
-            raise
-        self.agent.load_state_dict(ck.agent.state_dict())
-        meta = ck.meta
-        self.env_steps = int(meta["env_steps"])
-        self.updates = int(meta["updates"])
-        self.episodes = int(meta["episodes"])
-        self.elapsed = float(meta.get("elapsed_s", 0.0))
+    def _restore_buffers(self, ck: Checkpoint) -> None:
+        """Load a checkpoint's buffers; CheckpointError (naming buffers.npz) if they do not fit."""
         arrays = ck.arrays or {}
-        self.replay.load_state_dict(_sub(arrays, "replay/"))
-        self.priority.load_state_dict(_sub(arrays, "priority/"))
-        if "rng" in meta:
-            self.rng.bit_generator.state = meta["rng"]
-        self.log(
-            f"resumed {self.out} at episode {self.episodes}, {self.env_steps} env steps, "
-            f"{self.updates} updates"
-        )
+        try:
+            self.replay.load_state_dict(_sub(arrays, "replay/"))
+            self.priority.load_state_dict(_sub(arrays, "priority/"))
+        except ValueError as exc:
+            raise CheckpointError(ck.path / "buffers.npz", f"buffers do not fit: {exc}") from None
+
+    def _resume(self) -> None:
+        ck = newest_valid_checkpoint(self.out, accept=self._restore_buffers, log=self.log)
+        if ck is None:
+            self.log(f"no checkpoint in {self.out}; starting fresh")
+        else:
+            self.agent.load_state_dict(ck.agent.state_dict())
+            meta = ck.meta
+            self.env_steps = meta["env_steps"]
+            self.updates = meta["updates"]
+            self.episodes = meta["episodes"]
+            self.elapsed = float(meta.get("elapsed_s", 0.0))
+            if "rng" in meta:
+                self.rng.bit_generator.state = meta["rng"]
+            self.log(
+                f"resumed {self.out} from {ck.path.name} at episode {self.episodes}, "
+                f"{self.env_steps} env steps, {self.updates} updates"
+            )
+        for name in ("metrics.csv", "eval.csv"):
+            dropped = truncate_log(self.out / name, self.episodes)
+            if dropped:
+                self.log(f"{name}: dropped {dropped} rows written after the checkpoint")
 
     def checkpoint(self) -> None:
-        from twinnav.agent.checkpoint import save_checkpoint
-
         arrays = {f"replay/{k}": v for k, v in self.replay.state_dict().items()}
         arrays.update({f"priority/{k}": v for k, v in self.priority.state_dict().items()})
         meta = {
@@ -162,8 +226,6 @@ class Trainer:
         """The agent at its best evaluation so far, in ``best/`` (weights and optimizers, no
         buffers: what the shipped model is; a TD3 policy's evaluation swings by several points
         from one evaluation to the next, so the last one need not be the best)."""
-        from twinnav.agent.checkpoint import save_checkpoint
-
         meta = {
             "env_steps": self.env_steps,
             "updates": self.updates,
@@ -177,117 +239,31 @@ class Trainer:
     # -- the loop ------------------------------------------------------------------------------
 
     def run(self) -> dict:
-        s, cfg = self.s, self.cfg
+        """Train until the episode budget, the time limit or the target success; return a summary.
+
+        Ctrl-C saves a checkpoint and re-raises ``KeyboardInterrupt``.
+        """
+        s = self.s
         self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / "settings.json").write_text(json.dumps(_jsonable(dataclasses.asdict(s))))
-        metrics = _CsvLog(
-            self.out / "metrics.csv",
-            [
-                "episode",
-                "env_steps",
-                "updates",
-                "return",
-                "length",
-                "outcome",
-                "sigma",
-                "wall_s",
-            ],
-        )
-        evals = _CsvLog(
-            self.out / "eval.csv",
-            [
-                "episode",
-                "env_steps",
-                "scenario",
-                "success_rate",
-                "collision_rate",
-                "timeout_rate",
-                "wall_s",
-            ],
-        )
+        write_json(self.out / "settings.json", _jsonable(dataclasses.asdict(s)))
+        metrics = _CsvLog(self.out / "metrics.csv", METRICS_HEADER)
+        evals = _CsvLog(self.out / "eval.csv", EVAL_HEADER)
+        self.tb = _tensorboard(self.out)
         self.obs, _ = self.vec.reset(seed=s.seed + 1000 * self.episodes)
         t0 = time.perf_counter() - self.elapsed
-        last_print = 0.0
-        next_eval = (self.episodes // s.eval_every + 1) * s.eval_every if s.eval_every else None
-        next_ckpt = (self.episodes // s.checkpoint_every + 1) * s.checkpoint_every
-        update_credit = 0.0
-        rate_t, rate_steps, rate_updates = time.perf_counter(), self.env_steps, self.updates
-        sps = ups = 0.0
+        clock = _Clock(self, s)
         stop_reason = "episodes"
         try:
             while self.episodes < s.episodes:
-                sigma = _sigma(cfg, self.env_steps)
-                if s.greedy_envs:
-                    noise = self.rng.normal(0.0, sigma, size=(s.envs, 2))
-                    noise[: s.greedy_envs] = 0.0
-                    actions = np.clip(self.agent.act(self.obs) + noise, -1.0, 1.0)
-                    actions = actions.astype(np.float32)
-                else:
-                    actions = self.agent.act(self.obs, noise_sigma=sigma, rng=self.rng)
-                next_obs, reward, term, trunc, info = self.vec.step(actions)
-                real_next = next_obs
-                done = term | trunc
-                if done.any():
-                    real_next = next_obs.copy()
-                    real_next[done] = info["final_obs"][done]
-                tr = (
-                    self.obs,
-                    actions,
-                    reward.astype(np.float32),
-                    real_next,
-                    term.astype(np.float32),
-                )
-                self.replay.add(*tr)
-                self.priority.add(*tr)
-                self.env_steps += s.envs
-                self.obs = next_obs
-                if self.env_steps >= s.learning_starts:
-                    update_credit += s.utd * s.envs
-                    while update_credit >= 1.0:
-                        self._update()
-                        update_credit -= 1.0
-                for i in np.flatnonzero(done):
-                    self.episodes += 1
-                    outcome = (
-                        "success"
-                        if info["goal_reached"][i]
-                        else "collision"
-                        if info["collision"][i]
-                        else "timeout"
-                    )
-                    ret = float(info["episode_return"][i])
-                    self.history.append((outcome == "success", ret))
-                    if self.tb is not None:
-                        self.tb.add_scalar("charts/episode_return", ret, self.env_steps)
-                        self.tb.add_scalar("charts/success", outcome == "success", self.env_steps)
-                    metrics.write(
-                        [
-                            self.episodes,
-                            self.env_steps,
-                            self.updates,
-                            f"{ret:.3f}",
-                            int(info["episode_length"][i]),
-                            outcome,
-                            f"{sigma:.4f}",
-                            f"{time.perf_counter() - t0:.1f}",
-                        ]
-                    )
+                sigma = _sigma(self.cfg, self.env_steps)
+                self._collect(sigma, metrics, t0)
                 now = time.perf_counter()
-                if now - rate_t > 2.0:
-                    sps = (self.env_steps - rate_steps) / (now - rate_t)
-                    ups = (self.updates - rate_updates) / (now - rate_t)
-                    rate_t, rate_steps, rate_updates = now, self.env_steps, self.updates
-                if now - last_print > 1.0:
-                    last_print = now
-                    self._progress(sps, ups, sigma, now - t0)
                 self.elapsed = now - t0
-                if next_eval is not None and self.episodes >= next_eval:
-                    next_eval += s.eval_every
-                    if self._evaluate(evals, now - t0):
-                        stop_reason = "target"
-                        break
-                if self.episodes >= next_ckpt:
-                    next_ckpt += s.checkpoint_every
+                clock.progress(now, sigma)
+                if clock.due_eval() and self._evaluate(evals, now - t0):
+                    stop_reason = "target"
+                    break
+                if clock.due_checkpoint(now):
                     self.checkpoint()
                 if s.max_minutes is not None and now - t0 > 60 * s.max_minutes:
                     stop_reason = "time"
@@ -315,6 +291,47 @@ class Trainer:
             "best_eval": self.best_eval,
         }
 
+    def _collect(self, sigma: float, metrics: _CsvLog, t0: float) -> None:
+        """Step every world once, store the transitions, do the updates they pay for, and log
+        each finished episode."""
+        s = self.s
+        if s.greedy_envs:
+            noise = self.rng.normal(0.0, sigma, size=(s.envs, 2))
+            noise[: s.greedy_envs] = 0.0
+            actions = np.clip(self.agent.act(self.obs) + noise, -1.0, 1.0).astype(np.float32)
+        else:
+            actions = self.agent.act(self.obs, noise_sigma=sigma, rng=self.rng)
+        next_obs, reward, term, trunc, info = self.vec.step(actions)
+        real_next = next_obs
+        done = term | trunc
+        if done.any():
+            real_next = next_obs.copy()
+            real_next[done] = info["final_obs"][done]
+        tr = (self.obs, actions, reward.astype(np.float32), real_next, term.astype(np.float32))
+        self.replay.add(*tr)
+        self.priority.add(*tr)
+        self.env_steps += s.envs
+        self.obs = next_obs
+        if self.env_steps >= s.learning_starts:
+            self._update_credit += s.utd * s.envs
+            while self._update_credit >= 1.0:
+                self._update()
+                self._update_credit -= 1.0
+        for i in np.flatnonzero(done):
+            self.episodes += 1
+            if info["goal_reached"][i]:
+                outcome = "success"
+            else:
+                outcome = "collision" if info["collision"][i] else "timeout"
+            ret = float(info["episode_return"][i])
+            self.history.append((outcome == "success", ret))
+            if self.tb is not None:
+                self.tb.add_scalar("charts/episode_return", ret, self.env_steps)
+                self.tb.add_scalar("charts/success", outcome == "success", self.env_steps)
+            row = [self.episodes, self.env_steps, self.updates, f"{ret:.3f}"]
+            row += [int(info["episode_length"][i]), outcome, f"{sigma:.4f}"]
+            metrics.write([*row, f"{time.perf_counter() - t0:.1f}"])
+
     def _update(self) -> None:
         batch = self.sampler.sample(self.cfg.batch_size, self.rng)
         info = self.agent.update(batch)
@@ -335,8 +352,6 @@ class Trainer:
         sys.stderr.flush()
 
     def _evaluate(self, evals, wall) -> bool:
-        from twinnav.experiments.evaluate import run_episodes, summarize
-
         policy = self.agent.act
         seed = 10_000_000 + self.episodes
         res = summarize(
@@ -378,13 +393,72 @@ class Trainer:
         return self.s.target_success is not None and sr >= self.s.target_success
 
 
+METRICS_HEADER = [
+    "episode",
+    "env_steps",
+    "updates",
+    "return",
+    "length",
+    "outcome",
+    "sigma",
+    "wall_s",
+]
+EVAL_HEADER = [
+    "episode",
+    "env_steps",
+    "scenario",
+    "success_rate",
+    "collision_rate",
+    "timeout_rate",
+    "wall_s",
+]
+
+
+class _Clock:
+    """When the loop evaluates, checkpoints and prints progress (episode and wall-time marks)."""
+
+    def __init__(self, trainer: Trainer, s: TrainSettings) -> None:
+        self.t = trainer
+        self.s = s
+        ep = trainer.episodes
+        self.next_eval = (ep // s.eval_every + 1) * s.eval_every if s.eval_every else None
+        self.next_ckpt = (ep // s.checkpoint_every + 1) * s.checkpoint_every
+        now = time.perf_counter()
+        self.last_ckpt = self.last_print = now
+        self.rate_t, self.rate_steps, self.rate_updates = now, trainer.env_steps, trainer.updates
+        self.sps = self.ups = 0.0
+
+    def due_eval(self) -> bool:
+        if self.next_eval is None or self.t.episodes < self.next_eval:
+            return False
+        self.next_eval += self.s.eval_every
+        return True
+
+    def due_checkpoint(self, now: float) -> bool:
+        by_time = now - self.last_ckpt >= 60 * self.s.checkpoint_minutes
+        if self.t.episodes < self.next_ckpt and not by_time:
+            return False
+        while self.next_ckpt <= self.t.episodes:
+            self.next_ckpt += self.s.checkpoint_every
+        self.last_ckpt = now
+        return True
+
+    def progress(self, now: float, sigma: float) -> None:
+        t = self.t
+        if now - self.rate_t > 2.0:
+            self.sps = (t.env_steps - self.rate_steps) / (now - self.rate_t)
+            self.ups = (t.updates - self.rate_updates) / (now - self.rate_t)
+            self.rate_t, self.rate_steps, self.rate_updates = now, t.env_steps, t.updates
+        if now - self.last_print > 1.0:
+            self.last_print = now
+            t._progress(self.sps, self.ups, sigma, t.elapsed)
+
+
 def _tensorboard(out: Path):
     """A TensorBoard writer into ``out/tb`` when the ``tensorboard`` package is installed."""
-    import importlib.util
-
     if importlib.util.find_spec("tensorboard") is None:
         return None
-    from torch.utils.tensorboard import SummaryWriter
+    from torch.utils.tensorboard import SummaryWriter  # optional extra
 
     return SummaryWriter(str(out / "tb"))
 
@@ -414,11 +488,12 @@ class _CsvLog:
     """Append-only CSV with a header; flushed per row so a killed run keeps its rows."""
 
     def __init__(self, path: Path, header: list[str]):
-        new = not path.exists()
+        new = not path.exists() or path.stat().st_size == 0
         self.f = open(path, "a", newline="")  # noqa: SIM115
         self.w = csv.writer(self.f)
         if new:
             self.w.writerow(header)
+            self.f.flush()
 
     def write(self, row) -> None:
         self.w.writerow(row)
@@ -458,4 +533,4 @@ def _plot_rewards(run: Path) -> None:
     plt.close(fig)
 
 
-__all__ = ["TrainSettings", "Trainer", "TEST_SCENARIOS"]
+__all__ = ["MAX_ENVS", "TEST_SCENARIOS", "TrainSettings", "Trainer", "check_settings"]

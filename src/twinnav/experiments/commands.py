@@ -40,7 +40,8 @@ def _td3_config(args, base=None):
 
 
 def train(args) -> int:
-    from twinnav.agent.checkpoint import load_checkpoint, save_policy
+    from twinnav.agent.checkpoint import save_policy
+    from twinnav.agent.runfolder import resume_config
     from twinnav.agent.train import Trainer, TrainSettings
     from twinnav.sim.scenario import load_scenario
 
@@ -54,8 +55,8 @@ def train(args) -> int:
         base = SHIPPED_SETTINGS
     else:
         base = TrainSettings()
-    if args.resume and (out / "latest").exists():
-        cfg = load_checkpoint(out).agent.config  # the run's own hyperparameters
+    if args.resume:
+        cfg = resume_config(out) or cfg  # the run's own hyperparameters
     cfg = _td3_config(args, cfg)
     settings = dataclasses.replace(
         base,
@@ -71,7 +72,8 @@ def train(args) -> int:
     )
     if args.utd is not None:
         settings.utd = args.utd
-    trainer = Trainer(out, settings, cfg, resume=args.resume)
+    restart = getattr(args, "restart", False)
+    trainer = Trainer(out, settings, cfg, resume=args.resume, restart=restart)
     try:
         result = trainer.run()
     except KeyboardInterrupt:
