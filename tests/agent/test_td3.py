@@ -482,3 +482,48 @@ def test_update_rejects_misshapen_columns_and_runs_concat_critic():
     b.reward = np.zeros(9, np.float32)
     with pytest.raises(ValueError, match="reward"):
         agent.update(b)
+
+
+CONFIG_CASES = {
+    "cuda absent": ({"device": "cuda"}, "TD3Config.device"),
+    "cuda index absent": ({"device": "cuda:97"}, "TD3Config.device"),
+    "meta device": ({"device": "meta"}, "TD3Config.device"),
+    "huge replay": ({"replay_size": 10**12}, "TD3Config.replay_size"),
+    "replay as 1e12": ({"replay_size": 1e12}, "TD3Config.replay_size"),
+    "huge network": ({"hidden": [200000, 200000]}, "TD3Config.hidden"),
+    "huge torch_threads": ({"torch_threads": 10**9}, "TD3Config.torch_threads"),
+    "nan lr": ({"actor_lr": float("nan")}, "TD3Config.actor_lr"),
+    "inf tau": ({"tau": float("inf")}, "TD3Config.tau"),
+    "nan width": ({"hidden": [float("nan"), 4]}, "TD3Config.hidden"),
+    "inf seed": ({"seed": float("inf")}, "TD3Config.seed"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CONFIG_CASES))
+def test_a_config_this_machine_cannot_run_is_one_line_naming_the_key(tmp_path, capsys, case):
+    from twinnav.cli import main
+
+    data, key = CONFIG_CASES[case]
+    if data.get("device", "").startswith("cuda") and torch.cuda.device_count() > 97:
+        pytest.skip("this machine has the device")
+    if case == "cuda absent" and torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    path = tmp_path / "cfg.json"
+    path.write_text(json.dumps(data))  # NaN and Infinity as Python's json writes them
+    rc = main(["train", "--out", str(tmp_path / "r"), "--config", str(path), "--episodes", "1"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert key in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_memory_refusals_say_how_much_it_would_take():
+    from twinnav.agent.config import check_fits_machine, machine_memory_bytes
+
+    if not machine_memory_bytes():
+        pytest.skip("the platform does not report its memory")
+    with pytest.raises(ConfigError, match=r"need .*TiB when full.*of this machine's"):
+        check_fits_machine(TD3Config(replay_size=10**12), 24, 2, buffers=True)
+    with pytest.raises(ConfigError, match=r"needs [0-9.,]+ [GT]iB for the networks"):
+        TD3(24, 2, TD3Config(hidden=(200_000, 200_000)))
+    check_fits_machine(TD3Config(), 24, 2, buffers=True)  # the paper's sizes fit
