@@ -1,16 +1,25 @@
 """The training loop: it learns an easy task in CI time, and a killed run resumes."""
 
 import csv
+import functools
+import json
+import multiprocessing
 import os
 import signal
-import subprocess
-import sys
 import time
+from pathlib import Path
 
-from twinnav.agent.checkpoint import load_checkpoint
+import numpy as np
+
+import twinnav.agent.train as train_mod
+from twinnav.agent.checkpoint import checkpoint_folders, load_checkpoint, load_policy
 from twinnav.agent.config import TD3Config
+from twinnav.agent.runfolder import newest_valid_checkpoint
 from twinnav.agent.train import Trainer, TrainSettings
-from twinnav.experiments.evaluate import run_episodes, summarize
+from twinnav.cli import main
+from twinnav.envs.config import NavConfig
+from twinnav.envs.rollout import run_episodes, summarize
+from twinnav.envs.vector import LidarNavVectorEnv
 
 EASY = dict(
     scenario="easy",
@@ -44,54 +53,83 @@ def test_it_learns_the_easy_room(tmp_path):
     assert (tmp_path / "run" / "rewards.png").stat().st_size > 1000
 
 
-CHILD = """
-import sys
-from twinnav.agent.config import TD3Config
-from twinnav.agent.train import Trainer, TrainSettings
-cfg = TD3Config(hidden=(32, 32), replay_size=20_000, priority_size=20_000, seed=2,
-                torch_threads=1)
-s = TrainSettings(scenario="easy", envs=4, episodes=int(sys.argv[2]), learning_starts=200,
-                  eval_every=0, checkpoint_every=5)
-Trainer(sys.argv[1], s, cfg, resume=True, log=lambda m: print(m, flush=True)).run()
-print("DONE", flush=True)
-"""
+def _train_child(argv: list[str]) -> None:
+    """A forked process running the real `twinnav train` entry point, output discarded.
 
-
-def test_a_run_killed_at_any_point_resumes_from_its_last_checkpoint(tmp_path):
-    run = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", CHILD, str(run), "1000"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
+    The CLI has no flag for the checkpoint intervals, so the child shortens them (every 2
+    episodes and every 0.3 s) to make kills land in and around saves.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    train_mod.TrainSettings = functools.partial(
+        train_mod.TrainSettings, checkpoint_every=2, checkpoint_minutes=0.005
     )
-    deadline = time.monotonic() + 240
-    while time.monotonic() < deadline:  # wait for a couple of checkpoints, then kill -9
-        if (run / "latest").exists() and load_checkpoint(run).info.get("meta", {}) is not None:
-            if int(load_checkpoint(run).meta["episodes"]) >= 10:
-                break
-        time.sleep(0.5)
+    os._exit(main(argv))
+
+
+def _wait_then_kill(proc, run: Path, after: int, mid_save: bool, delay: float) -> None:
+    """SIGKILL ``proc`` once a checkpoint newer than ``after`` exists: at once when a save is
+    seen in progress (``mid_save``), else after ``delay`` seconds."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.is_alive():
+        done = [int(p.name[5:]) for p in checkpoint_folders(run)]
+        if done and max(done) > after:
+            break
+        time.sleep(0.02)
+    t_end = time.monotonic() + (2.0 if mid_save else delay)
+    while time.monotonic() < t_end and proc.is_alive():
+        if mid_save and any(run.glob("ckpt-*.tmp")):
+            break
+        time.sleep(0.002)
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    saved = load_checkpoint(run)  # still loadable after a kill at an arbitrary moment
-    done_before = int(saved.meta["episodes"])
-    assert done_before >= 10
-    out = subprocess.run(
-        [sys.executable, "-c", CHILD, str(run), str(done_before + 10)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert "DONE" in out.stdout, out.stdout + out.stderr
-    assert f"resumed {run} at episode {done_before}" in out.stdout
-    final = load_checkpoint(run)
-    assert int(final.meta["episodes"]) >= done_before + 10
-    assert int(final.meta["env_steps"]) > int(saved.meta["env_steps"])
+    proc.join()
+
+
+def _consecutive_from_one(run: Path) -> list[int]:
+    """metrics.csv episodes; they must run 1, 2, 3, ... (a last row cut by a kill aside)."""
+    rows = list(csv.reader(open(run / "metrics.csv")))[1:]
+    if rows and len(rows[-1]) != 8:
+        rows = rows[:-1]
+    episodes = [int(r[0]) for r in rows]
+    assert episodes == list(range(1, len(episodes) + 1))
+    return episodes
+
+
+def test_a_train_killed_at_random_moments_resumes_whole(tmp_path):
+    """Three SIGKILLs of `twinnav train` (one aimed at a save in progress), each followed by
+    --resume: every time a valid checkpoint is there, progress is kept, and metrics.csv ends up
+    with each episode exactly once."""
+    cfg = tmp_path / "tiny.json"
+    cfg.write_text(json.dumps({"hidden": [16, 16], "replay_size": 5000, "priority_size": 5000,
+                               "batch_size": 16, "torch_threads": 1}))  # fmt: skip
+    run = tmp_path / "run"
+    argv = ["train", "--scenario", "easy", "--envs", "2", "--episodes", "1000", "--utd",
+            "0.05", "--config", str(cfg), "--eval-every", "0", "--seed", "1",
+            "--out", str(run)]  # fmt: skip
+    LidarNavVectorEnv(2, "easy", NavConfig()).reset(seed=0)  # compile once, before the forks
+    ctx = multiprocessing.get_context("fork")
+    rng = np.random.default_rng(5)  # the kill moments, reproducible
+    last, newest = 0, 0
+    for k in range(3):
+        proc = ctx.Process(target=_train_child, args=(argv + (["--resume"] if k else []),))
+        proc.start()
+        _wait_then_kill(proc, run, newest, mid_save=k == 1, delay=float(rng.uniform(0, 1.0)))
+        ck = newest_valid_checkpoint(run, log=lambda _m: None)
+        assert ck is not None
+        assert ck.meta["episodes"] >= last  # a kill never loses a checkpoint already made
+        last, newest = ck.meta["episodes"], int(ck.path.name[5:])
+        assert len(_consecutive_from_one(run)) >= last
+    final = last + 4
+    rc = main(argv[:6] + [str(final)] + argv[7:] + ["--resume"])
+    assert rc == 0
+    done = load_checkpoint(run)
+    assert done.meta["episodes"] >= final
+    assert _consecutive_from_one(run) == list(range(1, done.meta["episodes"] + 1))
+    assert load_policy(run / "policy.safetensors").obs_dim == done.agent.obs_dim
 
 
 def test_a_bad_config_file_is_one_clear_line(tmp_path, capsys):
-    from twinnav.cli import main
-
     bad = tmp_path / "cfg.json"
     bad.write_text('{"batch_size": -4}')
     rc = main(["train", "--out", str(tmp_path / "r"), "--config", str(bad), "--episodes", "1"])
