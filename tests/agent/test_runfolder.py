@@ -161,6 +161,7 @@ META_DAMAGE = {
     "nav unknown key": (lambda f: set_meta(f, nav={"warp_drive": 1}), "meta.nav"),
     "nav not an object": (lambda f: set_meta(f, nav=[1, 2]), "meta.nav"),
     "elapsed nan": (lambda f: set_meta(f, elapsed_s=float("nan")), "meta.elapsed_s"),
+    "best_eval text": (lambda f: set_meta(f, best_eval="great"), "meta.best_eval"),
     "reshaped buffer": (reshape_buffer, "buffers.npz"),
 }
 

@@ -107,6 +107,11 @@ def validate_train_meta(ck: Checkpoint) -> None:
         or not (math.isfinite(elapsed) and elapsed >= 0)
     ):
         raise CheckpointError(path, f"meta.elapsed_s must be a finite time >= 0, got {elapsed!r}")
+    best = meta.get("best_eval")
+    if best is not None:
+        rate = best.get("success_rate") if isinstance(best, dict) else None
+        if isinstance(rate, bool) or not isinstance(rate, int | float) or not 0 <= rate <= 1:
+            raise CheckpointError(path, "meta.best_eval must hold a success_rate in [0, 1]")
     if "rng" in meta:
         try:
             np.random.default_rng().bit_generator.state = meta["rng"]

@@ -198,6 +198,7 @@ class Trainer:
             self.elapsed = float(meta.get("elapsed_s", 0.0))
             if "rng" in meta:
                 self.rng.bit_generator.state = meta["rng"]
+            self.best_eval = meta.get("best_eval")  # so best/ is replaced only by a better one
             self.log(
                 f"resumed {self.out} from {ck.path.name} at episode {self.episodes}, "
                 f"{self.env_steps} env steps, {self.updates} updates"
@@ -219,6 +220,7 @@ class Trainer:
             "settings": _jsonable(dataclasses.asdict(self.s)),
             "nav": self.nav.to_dict(),
             "rng": _jsonable(self.rng.bit_generator.state),
+            "best_eval": self.best_eval,
         }
         save_checkpoint(self.out, self.agent, self.cfg, meta, extra_arrays=arrays)
 
