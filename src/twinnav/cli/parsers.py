@@ -88,6 +88,9 @@ def add_train(sub) -> None:
     s.add_argument("--seed", type=v.seed, default=0)
     s.add_argument("--out", required=True, type=v.text, help="run folder, e.g. runs/NAME")
     s.add_argument("--resume", action="store_true", help="continue from the run's last checkpoint")
+    s.add_argument(
+        "--restart", action="store_true", help="start over: move the old run in --out aside first"
+    )
     s.add_argument("--config", type=v.text, help="JSON file of TD3Config fields to override")
     s.add_argument("--device", type=v.text, default=None, help="torch device: cpu (default), cuda")
     s.add_argument("--minutes", type=v.minutes, default=None, help="stop after this wall time")

@@ -12,9 +12,10 @@ import json
 import sys
 from pathlib import Path
 
-from twinnav.agent.checkpoint import load_checkpoint, save_policy
+from twinnav.agent.checkpoint import save_policy
 from twinnav.agent.config import ConfigError, TD3Config
 from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
+from twinnav.agent.runfolder import resume_config
 from twinnav.agent.train import Trainer, TrainSettings
 from twinnav.errors import UserError
 from twinnav.experiments.evaluate import run_episodes, summarize
@@ -74,8 +75,8 @@ def train(args) -> int:
         base = SHIPPED_SETTINGS
     else:
         base = TrainSettings()
-    if args.resume and (out / "latest").exists():
-        cfg = load_checkpoint(out).agent.config  # the run's own hyperparameters
+    if args.resume:
+        cfg = resume_config(out) or cfg  # the run's own hyperparameters
     cfg = _td3_config(args, cfg)
     settings = dataclasses.replace(
         base,
@@ -91,7 +92,8 @@ def train(args) -> int:
     )
     if args.utd is not None:
         settings.utd = args.utd
-    trainer = Trainer(out, settings, cfg, resume=args.resume)
+    restart = getattr(args, "restart", False)
+    trainer = Trainer(out, settings, cfg, resume=args.resume, restart=restart)
     try:
         result = trainer.run()
     except KeyboardInterrupt:
