@@ -65,7 +65,7 @@ def test_out_naming_a_file_is_one_line(tmp_path, capsys):
     target.write_text("keep me")
     rc = main(["train", "--scenario", "easy", "--episodes", "2", "--out", str(target)])
     err = capsys.readouterr().err.strip()
-    assert rc == 2 and len(err.splitlines()) == 1 and "is a file" in err
+    assert rc == 2 and len(err.splitlines()) == 1 and "names a file" in err
     assert target.read_text() == "keep me"
 
 
