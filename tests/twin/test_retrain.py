@@ -57,46 +57,61 @@ def _record_steps_and_validations(r):
     return rows, validations
 
 
+class DriveAhead:
+    """A small TD3 whose actions are always 0.5 m/s straight ahead: it learns (updates run) but
+    drives the same way, so where its episodes end is known."""
+
+    def __init__(self):
+        self.td3 = _small_agent()
+        self.config = self.td3.config
+        self.action = NavConfig().twist_to_action(0.5, 0.0)
+
+    def act(self, obs, noise_sigma=0.0, rng=None):
+        obs = np.asarray(obs)
+        return np.broadcast_to(self.action, obs.shape[:-1] + (2,)).astype(np.float32)
+
+    def update(self, batch):
+        return self.td3.update(batch)
+
+
+def _first_episode_end(margin: float):
+    """Retrain DriveAhead at the wall 1.2 m ahead: (updates run, clearance and reward of the
+    first transition that ended an episode), the clearance read from its stored observation."""
+    agent = DriveAhead()
+    settings = RetrainSettings(max_episodes=2, worlds=1, episode_steps=40, max_seconds=600)
+    r = Retrainer(agent, *rehearsal_buffers(agent.td3, NavConfig(), steps=200),
+                  settings=settings, margin=margin)  # fmt: skip
+    ends = []
+    real_add = r.replay.add
+
+    def add(obs, act, rew, next_obs, done, is_demo=False):
+        cfg = NavConfig()
+        for k in np.flatnonzero(done):
+            ends.append((float(next_obs[k, : cfg.n_sectors].min() * cfg.lidar_range), rew[k]))
+        return real_add(obs, act, rew, next_obs, done, is_demo=is_demo)
+
+    r.replay.add = add
+    result = r.run(_wall_ahead(1))
+    assert ends, "driving at the wall never ended an episode"
+    return result.updates, ends[0], result
+
+
 def test_a_retraining_episode_that_breaks_the_clearance_floor_ends_as_a_collision():
-    """With the look-ahead's 0.1 m margin, coming within 0.8 m ends the episode with the
-    collision reward -- the kernel alone would carry on until 0.7 m."""
-    agent = _small_agent()
-    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), margin=0.1)
-    core = _wall_ahead(2)
-    snap = core.snapshot(0)
-    for i in range(2):
-        r._restart(core, i, snap)
-    ahead, back = core.config.twist_to_action(0.5, 0.0), core.config.twist_to_action(-0.5, 0.0)
-    broke = None
-    for _ in range(20):
-        _, reward, term, _, collided, reached = core.step(np.stack([ahead, back]))
-        clear = core.clearance.copy()
-        term2, collided2, reward2 = r._floor_breaks(core, term, collided, reached, reward)
-        if term2[0]:
-            broke = (clear[0], term[0], collided2[0], reward2[0], term2[1])
-            break
-    assert broke is not None, "driving at the wall never ended the episode"
-    clearance, kernel_term, collided, reward, other = broke
+    """With the look-ahead's 0.1 m margin, coming within 0.78 m (the floor less its slack) ends
+    the episode with the collision reward -- the kernel alone would carry on until 0.7 m."""
+    updates, (clearance, reward), result = _first_episode_end(margin=0.1)
+    assert updates > 0
     assert 0.7 < clearance < 0.8  # inside the band: a collision for the floor, not the kernel
-    assert not kernel_term and collided and reward == core.config.collision_reward
-    assert not other  # the world backing away keeps going
+    assert reward == NavConfig().collision_reward
+    assert result.per_episode[0]["outcome"] == "collision"
 
 
 def test_without_a_margin_the_kernel_alone_decides():
-    agent = _small_agent()
-    settings = RetrainSettings(max_episodes=4, worlds=1, episode_steps=20, max_seconds=20)
-    r = Retrainer(agent, *rehearsal_buffers(agent, NavConfig(), steps=200), settings=settings)
-    core = _wall_ahead(1)
-    seen = []
-    real = r._floor_breaks
-
-    def spy(*args):
-        seen.append(1)
-        return real(*args)
-
-    r._floor_breaks = spy
-    r.run(core)
-    assert not seen
+    updates, (clearance, reward), result = _first_episode_end(margin=0.0)
+    assert updates > 0 and result.per_episode  # episodes ran, and learning with them
+    assert clearance < 0.7  # the episode went on to the kernel's collision distance
+    assert reward == NavConfig().collision_reward
+    assert result.per_episode[0]["outcome"] == "collision"
 
 
 def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_validated():

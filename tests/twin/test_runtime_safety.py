@@ -192,15 +192,20 @@ def test_human_assisted_retraining_uses_the_demonstrations_three_ways():
                                demo_resets=1.0, validate_every=1000)  # fmt: skip
     sampler, replay, priority = rehearsal_buffers(agent, NavConfig(), steps=500)
     r = Retrainer(agent, sampler, replay, priority, settings=settings)
-    seen = []
-    real_sample = r._sample
+    seen, depth = [], [0]  # demo rows per update batch; the sampler calls itself inside
+    real_sample = sampler.sample
 
-    def spy():
-        batch = real_sample()
-        seen.append(int(batch.is_demo.sum()))
+    def spy(*args, **kwargs):
+        depth[0] += 1
+        try:
+            batch = real_sample(*args, **kwargs)
+        finally:
+            depth[0] -= 1
+        if depth[0] == 0:
+            seen.append(int(batch.is_demo.sum()))
         return batch
 
-    r._sample = spy
+    sampler.sample = spy
     result = r.run(core, human=ScriptedHuman(sc.width, sc.height))
     assert result.human_steps > 0 and priority.num_demos == result.human_steps
     first_demo = next(k for k, d in enumerate(seen) if d > 0)

@@ -34,8 +34,9 @@ import numpy as np
 SCENARIOS = ("test-close", "test-u-trap", "test-gap", "test-dense", "test-slalom")
 
 
-class _Captured(Exception):
-    """Raised from inside the mission to stop it at the captured halt."""
+class _Captured(BaseException):
+    """Raised from inside the mission to stop it at the captured halt (a BaseException: the
+    control loop turns any Exception into the outcome "error")."""
 
 
 def capture_halt(scenario, pre, seed: int, reality: str = "default"):

@@ -79,3 +79,25 @@ class Robot(Protocol):
 
     def now(self) -> float:
         """The robot's clock [s], the one its stamps use."""
+
+
+@runtime_checkable
+class GroundTruth(Protocol):
+    """A simulated robot's truth, kept aside for metrics: the twin never reads it to drive."""
+
+    def truth(self) -> dict:
+        """``pose`` (x, y, yaw), ``clearance`` [m], sticky ``collided`` and ``reached_goal``,
+        ``min_clearance_so_far`` [m]."""
+
+
+@runtime_checkable
+class Stepped(Protocol):
+    """A robot whose world moves only when asked (a simulation run on its own clock)."""
+
+    def advance(self, dt: float | None = None) -> None:
+        """Move the robot's clock and world ``dt`` seconds on."""
+
+
+@runtime_checkable
+class SimulatedBackend(Robot, GroundTruth, Stepped, Protocol):
+    """What a simulated robot offers beyond :class:`Robot`: its truth and its own clock."""

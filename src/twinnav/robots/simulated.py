@@ -17,6 +17,7 @@ Frames: the ``odom`` frame is the world frame at the start (odometry starts at t
 pose), so with the ``ideal`` profile odometry equals the true pose. ``truth()`` and ``goal`` are
 for metrics and the scripted set-up only; the twin must not read them.
 
+It is a :class:`~twinnav.robots.base.SimulatedBackend` (``truth()``, ``advance(dt)``).
 A collision is NavCore's (the clearance under ``config.collision_distance``); after one the robot
 stops for good and ignores commands; ``truth()["collided"]`` stays true.
 """

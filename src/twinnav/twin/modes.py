@@ -7,18 +7,13 @@ can go to HALTED (a risk, stale data, an emergency stop) and DONE ends a mission
 
 from __future__ import annotations
 
-import enum
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from twinnav.types import Mode
 
-class Mode(enum.StrEnum):
-    AUTONOMOUS = "AUTONOMOUS"  # the policy drives; every action checked in the twin first
-    HALTED = "HALTED"  # the physical robot is held at zero velocity
-    RETRAINING = "RETRAINING"  # the model learns in the twin from the current snapshot
-    HUMAN = "HUMAN"  # retraining, with a human steering the virtual robot
-    DONE = "DONE"  # mission over (goal, collision, time-out or stopped)
+__all__ = ["ALLOWED", "IllegalTransition", "Mode", "ModeMachine", "Transition"]
 
 
 ALLOWED = {

@@ -1,42 +1,37 @@
 """The twin's control loop: robot -> perception -> twin -> policy -> safety check -> robot.
 
-Each control cycle (10 Hz):
-
-1. read the newest scan and odometry from the robot (stale data halts it); the twin methods
-   correct the odometry's drift against the known walls (:mod:`twinnav.twin.localization`);
-2. perception turns the scan into obstacles, the tracker follows them across scans (an obstacle
-   counts as moving only where the scan saw empty the place it left);
-3. the virtual twin is rebuilt from the tracks, the virtual robot at the odometry pose;
-4. the policy acts on the twin's own clean observation;
-5. the safety check rolls the twin forward; only a safe action is forwarded to the robot.
-
-On risk the robot gets zero velocity at once; with method ``td3dt`` (or ``hitl``, with a human)
-the model retrains in the twin from the present snapshot and the mission resumes when a
-validation rollout reaches the goal. With method ``td3`` there is no twin: the pre-trained policy
-drives the robot directly on its raw scans (the paper's TD3 baseline).
+:class:`TwinRuntime` runs one mission at 10 Hz. Data the twin cannot use (non-finite, stale, an
+odometry jump) and every risk the safety check sees halt the robot at once; with method ``td3dt``
+or ``hitl`` the model then retrains in the twin, with ``td3`` the policy drives on the raw scans
+(the paper's baseline). The loop never throws: an unexpected error stops the robot first and ends
+the mission :attr:`~twinnav.types.Outcome.ERROR`. docs/ARCHITECTURE.md walks through a cycle.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from twinnav.envs.config import NavConfig
-from twinnav.robots.base import Odometry, Robot, Scan
+from twinnav.robots.base import GroundTruth, Odometry, Robot, Scan, Stepped
 from twinnav.twin.freespace import free_space_probe
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
-from twinnav.twin.modes import Mode, ModeMachine
+from twinnav.twin.modes import ModeMachine
 from twinnav.twin.perception import Perception
 from twinnav.twin.policy import NumpyActor
 from twinnav.twin.retrain import HumanInput, Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetyCheck, SafetySettings, Verdict
 from twinnav.twin.tracking import Tracker
+from twinnav.twin.watchdog import DataWatch, Problem, WatchSettings
+from twinnav.types import Link, Mode, Outcome, RetrainEnd, Risk
 
 METHODS = ("td3", "td3dt", "hitl")
 
@@ -52,11 +47,12 @@ class TwinSettings:
     localize: bool = True  # twin methods correct odometry drift against the known walls
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
+    watch: WatchSettings = field(default_factory=WatchSettings)  # stale, lost, jumps
 
 
 @dataclass
 class MissionResult:
-    outcome: str  # success | collision | timeout | operator-needed | link-lost
+    outcome: Outcome
     steps: int  # physical control steps driven
     travel_time_s: float  # steps * dt
     mission_time_s: float  # travel plus halted (retraining) time
@@ -67,6 +63,8 @@ class MissionResult:
     transitions: list
     trajectory: list[tuple[float, float, float]]  # true poses where known, else odometry
     max_pose_error_m: float = float("nan")  # [m] pose the twin drove on vs the truth, if known
+    events: list[dict] = field(default_factory=list)  # what was said: time_s, kind, message
+    error: str | None = None  # the traceback, when the outcome is ERROR
 
 
 def observation_from_scan(scan: Scan, odom: Odometry, goal, prev_action, cfg: NavConfig):
@@ -90,9 +88,26 @@ def observation_from_scan(scan: Scan, odom: Odometry, goal, prev_action, cfg: Na
     return obs
 
 
+def print_notice(message: str) -> None:
+    """The runtime's default way to say something: one line on stderr."""
+    print(f"twin: {message}", file=sys.stderr, flush=True)
+
+
 @dataclass(frozen=True)
 class _Retrain:
     reason: str
+
+
+@dataclass
+class _MissionLog:
+    """What :meth:`TwinRuntime.run` gathers cycle by cycle."""
+
+    steps: int = 0
+    trajectory: list = field(default_factory=list)
+    min_clear: float = float("inf")
+    pose_err: float = 0.0
+    collisions: int = 0
+    error: str | None = None
 
 
 class TwinRuntime:
@@ -110,40 +125,31 @@ class TwinRuntime:
         human: HumanInput | None = None,
         on_cycle: Callable[[TwinRuntime, Verdict | None], None] | None = None,
         seed: int = 0,
+        say: Callable[[str], None] | None = print_notice,
     ):
         self.robot = robot
-        self.s = settings or TwinSettings()
-        if self.s.method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {self.s.method!r}")
+        self.settings = settings or TwinSettings()
+        st = self.settings
+        if st.method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {st.method!r}")
         self.nav = nav or NavConfig()
         self.agent = agent
         self.goal = (float(goal[0]), float(goal[1]))
+        self.width, self.height = float(width), float(height)
         self.twin = VirtualTwin(width, height, self.goal, self.nav)
         self.perception = Perception(width, height)
         self.tracker = Tracker()
-        self.safety = SafetyCheck(self.s.safety)
+        self.safety = SafetyCheck(st.safety)
         self.modes = ModeMachine(Mode.AUTONOMOUS)
-        self.human = human if self.s.method == "hitl" else None
-        self.retrainer = None
-        if self.s.method != "td3":
-            if buffers is None:
-                raise ValueError("twin retraining needs the replay and priority buffers")
-            sampler, replay, priority = buffers
-            self.retrainer = Retrainer(
-                agent,
-                sampler,
-                replay,
-                priority,
-                self.s.retrain,
-                seed,
-                self.s.safety.margin,
-                self.s.safety.escape_band,
-            )
+        self.human = human if st.method == "hitl" else None
+        self.retrainer = self._retrainer(agent, buffers, seed) if st.method != "td3" else None
         self.on_cycle = on_cycle
+        self.say = say  # one line for the terminal (None: silent); events are kept anyway
+        self.events: list[dict] = []
+        speed = max(self.nav.v_max, -self.nav.v_min)
+        self.watch = DataWatch(width, height, st.watch, self.safety.stale, speed, self._event)
         # the TD3 baseline drives on raw odometry; the twin localises against its known walls
-        self.localizer = (
-            WallLocalizer(width, height) if self.s.method != "td3" and self.s.localize else None
-        )
+        self.localizer = WallLocalizer(width, height) if self._localizes else None
         self._actor = NumpyActor(agent)
         self.prev_action = self.nav.twist_to_action(0.0, 0.0).astype(np.float64)
         self.clock = 0.0  # [s] mission time: travel plus halted
@@ -156,6 +162,37 @@ class TwinRuntime:
         self._robot_lock = threading.RLock()  # the robot is driven by one thread at a time
         self.retrain_status: dict | None = None  # latest retraining progress (for displays)
         self.on_retrain_status: Callable[[dict], None] | None = None
+
+    @property
+    def s(self) -> TwinSettings:
+        """Read-only alias of ``settings`` (old name, kept while callers move over)."""
+        return self.settings
+
+    @property
+    def link(self) -> Link:
+        """The robot's data as the last cycle saw it: ok, waiting, stale or lost."""
+        return self.watch.link
+
+    @property
+    def link_reason(self) -> str:
+        return self.watch.link_reason
+
+    @property
+    def _localizes(self) -> bool:
+        return self.settings.method != "td3" and self.settings.localize
+
+    def _retrainer(self, agent, buffers, seed: int) -> Retrainer:
+        if buffers is None:
+            raise ValueError("twin retraining needs the replay and priority buffers")
+        sampler, replay, priority = buffers
+        st = self.settings
+        return Retrainer(agent, sampler, replay, priority, st.retrain, seed,
+                         st.safety.margin, st.safety.escape_band)  # fmt: skip
+
+    def _event(self, kind, message: str) -> None:
+        self.events.append({"time_s": round(self.clock, 2), "kind": str(kind), "message": message})
+        if self.say is not None:
+            self.say(message)
 
     # -- emergency stop (any thread) ---------------------------------------------------------
 
@@ -175,7 +212,7 @@ class TwinRuntime:
     def _policy(self, obs: np.ndarray) -> np.ndarray:
         return self._actor(obs)
 
-    def cycle(self) -> str | None:
+    def cycle(self) -> Outcome | None:
         """One control cycle; returns a mission outcome when the mission ends."""
         with self._robot_lock:
             ended = self._cycle()
@@ -183,72 +220,92 @@ class TwinRuntime:
             return self._retrain(ended.reason)
         return ended
 
+    def _halt(self, reason: str) -> None:
+        """Zero velocity at once, then HALTED with the reason."""
+        self.robot.stop()
+        self.command = (0.0, 0.0)
+        self.watch.commanded(0.0)
+        self.modes.to(Mode.HALTED, self.clock, reason)
+
     def _cycle(self):
-        robot = self.robot
         if self.estopped is not None:
-            robot.stop()
-            self.command = (0.0, 0.0)
             if self.modes.mode != Mode.HALTED or self.modes.reason != self.estopped:
-                self.modes.to(Mode.HALTED, self.clock, self.estopped)
+                self._halt(self.estopped)
+            else:
+                self.robot.stop()
+                self.command = (0.0, 0.0)
             return None
-        now = robot.now()
-        scan, odom = robot.latest_scan(), robot.latest_odometry()
-        stale = self.safety.stale(now, scan and scan.stamp, odom and odom.stamp)
-        if stale is not None:
-            robot.stop()
-            self.command = (0.0, 0.0)
-            self.modes.to(Mode.HALTED, self.clock, stale)
-            return None
+        now = self.robot.now()
+        scan, odom = self.robot.latest_scan(), self.robot.latest_odometry()
+        problem = self.watch.check(now, scan, odom)
+        if problem is not None:
+            self._halt(problem.reason)
+            return Outcome.ROBOT_LOST if self.watch.lost(now) else None
+        relocalized = self.watch.take_localizer()
+        if relocalized is not None:  # after an odometry jump: the new odom frame, a new twin
+            self.localizer = relocalized if self._localizes else None
+            self.tracker.reset()
         if self.localizer is not None:
             odom = self.localizer.correct(scan, odom)
         self.last_scan, self.last_odom = scan, odom
         if math.hypot(odom.x - self.goal[0], odom.y - self.goal[1]) < self.nav.goal_radius:
-            robot.stop()
-            return "success"
-        if self.s.method == "td3":
-            if self.modes.mode == Mode.HALTED:
-                self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data")
-            obs = observation_from_scan(scan, odom, self.goal, self.prev_action, self.nav)
-            action = np.asarray(self._policy(obs), dtype=np.float64)
-            self._forward(action)
-            return None
+            self.robot.stop()
+            return Outcome.SUCCESS
+        if self.settings.method == "td3":
+            return self._baseline(scan, odom)
+        return self._twin_cycle(scan, odom)
+
+    def _baseline(self, scan: Scan, odom: Odometry):
+        """The TD3 baseline: the policy on the raw scan, no look-ahead."""
+        if self.modes.mode == Mode.HALTED:
+            self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data")
+        obs = observation_from_scan(scan, odom, self.goal, self.prev_action, self.nav)
+        return self._forward(np.asarray(self._policy(obs), dtype=np.float64))
+
+    def _twin_cycle(self, scan: Scan, odom: Odometry):
         # obstacles placed from where the robot was when the scan was taken (it arrives late)
         seen_from = odom_at(odom, float(scan.stamp))
         detections = self.perception.detect(scan, seen_from)
         # what the scan saw empty tells real movers from static objects whose seen part slides
-        free = free_space_probe(
-            scan,
-            (seen_from.x, seen_from.y, seen_from.yaw),
-            range_sigma=self.perception.config.range_sigma,
-        )
+        free = free_space_probe(scan, (seen_from.x, seen_from.y, seen_from.yaw),
+                                range_sigma=self.perception.config.range_sigma)  # fmt: skip
         tracks = self.tracker.update(detections, scan.stamp, free)
         self.twin.mirror(tracks, odom, self.prev_action)
-        verdict = self.safety.check(self.twin.core, self._policy, self.clock, self.s.control_dt)
+        dt = self.settings.control_dt
+        verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt)
         self.last_verdict = verdict
         if verdict.risk is None:
             if self.modes.mode == Mode.HALTED:
                 self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
                 self.safety.reset_progress(self.clock, self.twin.goal_distance)
-            self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
-            return None
-        robot.stop()
-        self.command = (0.0, 0.0)
-        self.modes.to(Mode.HALTED, self.clock, verdict.risk)
+            return self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
+        self._halt(verdict.risk)
+        st = self.settings
         learned = sum(1 for r in self.retrainings if r["episodes"] > 0)
-        if learned >= self.s.max_retrainings or len(self.retrainings) >= self.s.max_risk_events:
-            return "operator-needed"
+        if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
+            return Outcome.OPERATOR_NEEDED
         return _Retrain(verdict.risk)
 
-    def _forward(self, action: np.ndarray) -> None:
+    def _forward(self, action: np.ndarray) -> Outcome | None:
+        """Send the action's twist; a non-finite one halts the robot for an operator (a policy
+        that outputs NaN cannot be retrained from, and would poison the shared buffers)."""
         v, om = self.nav.action_to_twist(action)
+        if not (np.isfinite(action).all() and math.isfinite(v) and math.isfinite(om)):
+            problem = Problem(Risk.NON_FINITE, f"non-finite action from the policy {action}")
+            self._halt(problem.reason)
+            self._event(problem.kind, f"{problem.reason}: robot halted, operator needed")
+            return Outcome.OPERATOR_NEEDED
         self.command = (float(v), float(om))
         self.robot.send_velocity(float(v), float(om))
+        self.watch.commanded(float(v))
         self.prev_action = np.clip(action, -1, 1)
+        return None
 
-    def _retrain(self, reason: str) -> str | None:
+    # -- retraining ------------------------------------------------------------------------------
+
+    def _retrain(self, reason: str) -> Outcome | None:
         t_halt = self.clock
         self.modes.to(Mode.RETRAINING, self.clock, reason)
-
         human = self.human
         if human is not None:
             human.notify({"mode": "RETRAINING", "human_enabled": True, "driver": "human"})
@@ -260,35 +317,24 @@ class TwinRuntime:
             if self.on_retrain_status is not None:
                 self.on_retrain_status(status)
 
-        result = self.retrainer.run(
-            self.twin.core, human=human, on_status=progress, abort=lambda: self.estopped
-        )
-        self.retrain_status = None
+        try:
+            result = self.retrainer.run(
+                self.twin.core, human=human, on_status=progress, abort=lambda: self.estopped
+            )
+        finally:
+            self.retrain_status = None
         seconds = time.perf_counter() - t0
         if human is not None:
             human.notify({"mode": "AUTONOMOUS", "human_enabled": False, "driver": "agent"})
             self.modes.to(Mode.RETRAINING, self.clock, "operator handed back")
         self.clock += seconds
-        record = {
-            "time_s": round(t_halt, 2),
-            "reason": reason,
-            "seconds": round(seconds, 2),
-            "episodes": result.episodes,
-            "updates": result.updates,
-            "success": result.success,
-            "human_steps": result.human_steps,
-            "result": result.reason,
-            "episode_returns": [round(e["return"], 2) for e in result.per_episode],
-            "imitation_gap_before": result.imitation_gap_before,
-            "imitation_gap_after": result.imitation_gap_after,
-        }
-        self.retrainings.append(record)
-        if result.reason.startswith("aborted"):
+        self.retrainings.append(_record(t_halt, reason, seconds, result))
+        if result.end == RetrainEnd.ABORTED:
             self.modes.to(Mode.HALTED, self.clock, self.estopped or result.reason)
             return None  # held until released; then the checks run afresh
         if not result.success:
             self.modes.to(Mode.HALTED, self.clock, "retraining budget exhausted")
-            return "operator-needed"
+            return Outcome.OPERATOR_NEEDED
         self._actor.refresh()  # the retrained weights drive from now on
         self.safety.disarm_clearance()
         self.safety.reset_progress(self.clock, self.twin.goal_distance)
@@ -298,59 +344,96 @@ class TwinRuntime:
     # -- the mission ---------------------------------------------------------------------------
 
     def run(self) -> MissionResult:
-        s = self.s
-        steps = 0
-        outcome = "timeout"
-        trajectory = []
-        min_clear = float("inf")
-        pose_err = 0.0
-        collisions = 0
+        """Cycle until the mission ends; the robot gets zero velocity however it ends."""
+        log = _MissionLog()
+        outcome = Outcome.TIMEOUT
         self.safety.reset_progress(0.0, float("inf"))
-        truth = getattr(self.robot, "truth", None)
-        advance = getattr(self.robot, "advance", None)
-        while steps < s.max_steps:
-            t_cycle = time.perf_counter()
-            ended = self.cycle()
-            o = self.last_odom  # the odometry driven on (the twin's: localised) vs the truth
-            if truth is not None and o is not None:
-                x, y = truth()["pose"][:2]
-                pose_err = max(pose_err, math.hypot(o.x - x, o.y - y))
-            if self.on_cycle is not None:
-                self.on_cycle(self, self.last_verdict)
-            if ended is not None:
-                outcome = ended
-                break
-            if advance is not None:
-                with self._robot_lock:
-                    advance(s.control_dt)
-            elif s.realtime:
-                time.sleep(max(0.0, s.control_dt - (time.perf_counter() - t_cycle)))
-            steps += 1
-            self.clock += s.control_dt
-            if truth is not None:
-                t = truth()
-                trajectory.append(tuple(float(v) for v in t["pose"]))
-                min_clear = min(min_clear, float(t["clearance"]))
-                if t["collided"]:
-                    collisions = 1
-                    outcome = "collision"
+        truth = self.robot if isinstance(self.robot, GroundTruth) else None
+        self._stepped = isinstance(self.robot, Stepped)  # a simulation on its own clock
+        try:
+            while log.steps < self.settings.max_steps:
+                try:
+                    ended = self._iteration(log, truth)
+                except Exception as exc:  # noqa: BLE001 -- the loop must not throw at the robot
+                    ended = self._fail(exc, log)
+                if ended is not None:
+                    outcome = ended
                     break
-            elif self.last_odom is not None:
-                o = self.last_odom
-                trajectory.append((o.x, o.y, o.yaw))
-                min_clear = min(min_clear, self.twin.clearance)
-        self.robot.stop()
+        finally:
+            self._stop_robot()  # also on Ctrl-C or SystemExit, before anything else
         self.modes.to(Mode.DONE, self.clock, outcome)
+        st = self.settings
         return MissionResult(
-            outcome,
-            steps,
-            steps * s.control_dt,
-            self.clock,
-            self.retrainings,
-            min_clear,
-            collisions,
-            sum(r["human_steps"] for r in self.retrainings),
-            list(self.modes.log),
-            trajectory,
-            pose_err if truth is not None else float("nan"),
-        )
+            outcome, log.steps, log.steps * st.control_dt, self.clock, self.retrainings,
+            log.min_clear, log.collisions, sum(r["human_steps"] for r in self.retrainings),
+            list(self.modes.log), log.trajectory,
+            log.pose_err if truth is not None else float("nan"), list(self.events), log.error,
+        )  # fmt: skip
+
+    def _iteration(self, log: _MissionLog, truth: GroundTruth | None) -> Outcome | None:
+        """One cycle, its bookkeeping and the robot's time step; an outcome ends the mission."""
+        st = self.settings
+        t_cycle = time.perf_counter()
+        ended = self.cycle()
+        o = self.last_odom  # the odometry driven on (the twin's: localised) vs the truth
+        if truth is not None and o is not None:
+            x, y = truth.truth()["pose"][:2]
+            log.pose_err = max(log.pose_err, math.hypot(o.x - x, o.y - y))
+        if self.on_cycle is not None:
+            self.on_cycle(self, self.last_verdict)
+        if ended is not None:
+            return ended
+        if self._stepped:
+            with self._robot_lock:
+                self.robot.advance(st.control_dt)
+        elif st.realtime:
+            time.sleep(max(0.0, st.control_dt - (time.perf_counter() - t_cycle)))
+        log.steps += 1
+        self.clock += st.control_dt
+        if truth is not None:
+            t = truth.truth()
+            log.trajectory.append(tuple(float(v) for v in t["pose"]))
+            log.min_clear = min(log.min_clear, float(t["clearance"]))
+            if t["collided"]:
+                log.collisions = 1
+                return Outcome.COLLISION
+        elif self.last_odom is not None:
+            o = self.last_odom
+            log.trajectory.append((o.x, o.y, o.yaw))
+            log.min_clear = min(log.min_clear, self.twin.clearance)
+        return None
+
+    def _stop_robot(self) -> bool:
+        """Zero velocity, whatever state the robot link is in; False if even that failed."""
+        self.command = (0.0, 0.0)
+        try:
+            self.robot.stop()
+        except Exception:  # noqa: BLE001 -- a dead link must not hide the error that led here
+            return False
+        return True
+
+    def _fail(self, exc: Exception, log: _MissionLog) -> Outcome:
+        """An unexpected error in a cycle: zero velocity first, then say what happened."""
+        stopped = self._stop_robot()
+        log.error = "".join(traceback.format_exception(exc))
+        note = "robot stopped" if stopped else "the stop command failed too"
+        self._event(Risk.ERROR, f"internal error in a control cycle ({note}): "
+                                f"{type(exc).__name__}: {exc}")  # fmt: skip
+        return Outcome.ERROR
+
+
+def _record(t_halt: float, reason: str, seconds: float, result) -> dict:
+    """One retraining as the mission report lists it."""
+    return {
+        "time_s": round(t_halt, 2),
+        "reason": reason,
+        "seconds": round(seconds, 2),
+        "episodes": result.episodes,
+        "updates": result.updates,
+        "success": result.success,
+        "human_steps": result.human_steps,
+        "result": result.reason,
+        "episode_returns": [round(e["return"], 2) for e in result.per_episode],
+        "imitation_gap_before": result.imitation_gap_before,
+        "imitation_gap_after": result.imitation_gap_after,
+    }

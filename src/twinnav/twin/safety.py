@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twinnav.envs.core import NavCore
+from twinnav.types import Risk
 
 
 @dataclass
@@ -45,18 +46,24 @@ class SafetySettings:
 
 @dataclass
 class Verdict:
-    risk: str | None  # None: safe to forward; else the reason
+    risk: str | None  # None: safe to forward; else the reason, in words
     path: list[tuple[float, float]] = field(default_factory=list)  # look-ahead positions [m]
     predicted_min_clearance: float = float("inf")  # [m]
     reaches_goal: bool = False
+    kind: Risk | None = None  # the risk's kind, None when safe
 
 
 class SafetyCheck:
     def __init__(self, settings: SafetySettings | None = None):
-        self.s = settings or SafetySettings()
+        self.settings = settings or SafetySettings()
         self.clearance_armed = True
         self._best_distance = float("inf")
         self._best_time = 0.0
+
+    @property
+    def s(self) -> SafetySettings:
+        """Read-only alias of ``settings`` (old name, kept while callers move over)."""
+        return self.settings
 
     def reset_progress(self, now: float, distance: float) -> None:
         self._best_distance, self._best_time = distance, now
@@ -69,15 +76,15 @@ class SafetyCheck:
         for name, stamp in (("scan", scan_stamp), ("odometry", odom_stamp)):
             if stamp is None:
                 return f"no {name} yet"
-            if now - stamp > self.s.stale_after_s:
-                return f"stale {name} (older than {self.s.stale_after_s:g} s)"
+            if now - stamp > self.settings.stale_after_s:
+                return f"stale {name} (older than {self.settings.stale_after_s:g} s)"
         return None
 
     def check(
         self, core: NavCore, policy: Callable[[np.ndarray], np.ndarray], now: float, dt: float
     ) -> Verdict:
         """Look ahead in world 0 of ``core`` (restored afterwards) and judge the present state."""
-        s = self.s
+        s = self.settings
         clearance = float(core.clearance[0])
         distance = float(core.goal_distance[0])
         if clearance > s.retrain_clearance + s.rearm_margin:
@@ -88,11 +95,13 @@ class SafetyCheck:
             return verdict
         if self.clearance_armed and clearance < s.retrain_clearance:
             verdict.risk = f"clearance {clearance:.2f} m under {s.retrain_clearance:g} m"
+            verdict.kind = Risk.CLEARANCE
             return verdict
         if distance < self._best_distance - s.progress_m:
             self.reset_progress(now, distance)
         elif now - self._best_time > s.no_progress_s:
             verdict.risk = f"no progress for {now - self._best_time:.0f} s"
+            verdict.kind = Risk.NO_PROGRESS
         return verdict
 
 
@@ -164,4 +173,5 @@ def lookahead(
     finally:
         core.restore(0, snap)
         core.set_collision_distance(distance)
-    return Verdict(risk, path, min_clear, reached)
+    kind = Risk.PREDICTED_COLLISION if risk is not None else None
+    return Verdict(risk, path, min_clear, reached, kind)
