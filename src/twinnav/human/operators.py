@@ -2,13 +2,30 @@
 
 Both implement the twin's ``HumanInput`` protocol (``engaged``, ``command(now)``,
 ``notify(status)``) over the same :class:`~twinnav.human.teleop.TeleopState` and the same nine
-keys, so the twin cannot tell them apart.
+keys, so the twin cannot tell them apart. :func:`make_operator` builds the one a mission needs.
 """
 
 from __future__ import annotations
 
 from twinnav.human.scripted import ScriptedOperator
 from twinnav.human.teleop import TeleopState
+from twinnav.sim.scenario import Scenario, load_scenario
+
+OPERATORS = ("scripted", "keyboard")
+
+
+def make_operator(method: str, operator: str, scenario: str | Scenario, seed: int = 0):
+    """The operator for a mission of ``method``: None unless it is ``hitl``; else the scripted
+    stand-in (seeded, sized to the scenario's arena) or a person at this terminal (``keyboard``).
+    A web operator lives with the dashboard (``twinnav.dashboard.WebHuman``)."""
+    if method != "hitl":
+        return None
+    if operator == "keyboard":
+        return KeyboardHuman()
+    if operator != "scripted":
+        raise ValueError(f"operator must be one of {OPERATORS}, got {operator!r}")
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    return ScriptedHuman(sc.width, sc.height, seed=seed)
 
 
 class ScriptedHuman:
