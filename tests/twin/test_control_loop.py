@@ -171,3 +171,12 @@ def test_an_odometry_jump_that_never_re_localises_keeps_the_robot_halted():
     assert rt.modes.log[-2].target == Mode.HALTED  # halted up to the end
     assert robot.truth()["pose"][0] < 2.5 + 0.3 * 1.7  # no metre driven after 1.5 s
     assert len(x_then) <= 16 and result.outcome == Outcome.TIMEOUT
+
+
+def test_a_robot_that_never_sends_data_is_waited_for_then_lost():
+    watch = WatchSettings(lost_after_s=1.0)
+    rt, robot, result, said = mission(ahead(), max_steps=100, watch=watch, start=0.0,
+                                      scan=lambda s: None, odom=lambda o: None)  # fmt: skip
+    assert halts(result)[0].reason == "no scan yet" and 10 <= result.steps <= 11  # 1 s
+    assert result.outcome == Outcome.ROBOT_LOST and rt.link == Link.LOST
+    assert not any(c[0] == "send_velocity" for c in said)

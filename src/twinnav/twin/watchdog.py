@@ -105,10 +105,11 @@ class DataWatch:
         """The problem with this cycle's data, or None when the twin may use it."""
         bad = non_finite(scan, odom)
         if bad is not None:
-            return self._unusable(now, Risk.NON_FINITE, bad)
+            return self._unusable(now, Risk.NON_FINITE, bad, Link.STALE)
         stale = self._stale(now, scan and scan.stamp, odom and odom.stamp)
         if stale is not None:
-            return self._unusable(now, Risk.STALE_DATA, stale)
+            link = Link.WAITING if scan is None or odom is None else Link.STALE
+            return self._unusable(now, Risk.STALE_DATA, stale, link)
         self._fresh_at = now
         if self._stale_said:
             self._say(Link.OK, f"data from the robot again after {now - self._stale_since:.1f} s")
@@ -130,11 +131,10 @@ class DataWatch:
 
     # -- steps ---------------------------------------------------------------------------------
 
-    def _unusable(self, now: float, kind: Risk, reason: str) -> Problem:
+    def _unusable(self, now: float, kind: Risk, reason: str, link: Link) -> Problem:
         if self._stale_since is None:
             self._stale_since = now
-        self.link = Link.WAITING if reason.startswith("no ") else Link.STALE
-        self.link_reason = reason
+        self.link, self.link_reason = link, reason
         waited = now - self._stale_since
         if not self._stale_said and (
             kind == Risk.NON_FINITE or waited >= self.settings.stale_report_s
