@@ -33,8 +33,8 @@ import numpy as np
 import torch
 
 from twinnav.envs.core import NavCore
-from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import MissionHooks, load_pretrained, run_mission
+from twinnav.human.operators import make_operator
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
 from twinnav.twin.retrain import Retrainer, RetrainSettings

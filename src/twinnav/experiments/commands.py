@@ -26,15 +26,16 @@ from twinnav.experiments.missions import (
     summarize_missions,
 )
 from twinnav.experiments.recording import MissionRecorder
-from twinnav.human.operators import KeyboardHuman, ScriptedHuman
+from twinnav.human.operators import make_operator
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
 from twinnav.robots.reality import load_profile
 from twinnav.robots.robot_sim import ros2_setup
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import load_scenario
 from twinnav.twin.modes import Mode
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
+from twinnav.types import Outcome
 
 DEFAULT_EVAL_SCENARIOS = ["test-static", "test-close", "test-dense", "test-dynamic"]
 
@@ -227,16 +228,6 @@ def _settings(args):
     return TwinSettings(retrain=RetrainSettings(max_seconds=seconds)) if seconds else None
 
 
-def make_operator(method: str, teleop: str, scenario: str | Scenario, seed: int):
-    """The operator of a ``hitl`` mission (``teleop``: scripted or keyboard); ``None`` otherwise."""
-    if method != "hitl":
-        return None
-    if teleop == "keyboard":
-        return KeyboardHuman()
-    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    return ScriptedHuman(sc.width, sc.height, seed=seed)
-
-
 # -- twin ---------------------------------------------------------------------------------------
 
 
@@ -306,7 +297,7 @@ def twin(args) -> int:
         print(f"wrote {args.gif}")
     if args.json:
         write_json(args.json, rep.to_dict())
-    return 0
+    return Outcome(rep.outcome).exit_code  # 0 for a mission that ran; 3 error, 4 robot lost
 
 
 def _twin_watchers(args):

@@ -14,7 +14,6 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import (
     MissionHooks,
     load_pretrained,
@@ -22,6 +21,7 @@ from twinnav.experiments.missions import (
     run_mission,
 )
 from twinnav.experiments.recording import MissionRecorder
+from twinnav.human.operators import make_operator
 from twinnav.io import write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile

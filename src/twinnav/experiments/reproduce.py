@@ -21,7 +21,6 @@ import numpy as np
 from twinnav.agent.config import TD3Config
 from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
 from twinnav.agent.train import Trainer
-from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import (
     COLLISION,
     DEFAULT_MODEL,
@@ -31,6 +30,7 @@ from twinnav.experiments.missions import (
     run_mission,
 )
 from twinnav.experiments.stats import mean_ci, wilson
+from twinnav.human.operators import make_operator
 from twinnav.io import atomic_write, write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
