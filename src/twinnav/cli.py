@@ -93,6 +93,14 @@ def cmd_export(args) -> int:
     return export(args)
 
 
+def cmd_import_sb3(args) -> int:
+    from twinnav.agent.sb3_import import import_sb3_td3
+
+    out = import_sb3_td3(args.archive, args.out)
+    print(f"wrote {out} (the actor of {args.archive}; use it with --model)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="twinnav",
@@ -277,6 +285,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--model", help="policy file or run folder (default: the shipped model)")
     s.add_argument("--onnx", required=True, help="output .onnx file")
     s.set_defaults(func=cmd_export)
+
+    s = sub.add_parser(
+        "import-sb3",
+        help="turn a stable-baselines3 TD3 model.zip into a policy file for --model",
+        description="Read only the actor's weights of an SB3 TD3 archive (nothing is unpickled) "
+        "and write them as a twinnav policy file that twin, eval and export accept.",
+    )
+    s.add_argument("archive", help="the SB3 model .zip (TD3 MlpPolicy, two hidden layers, ReLU)")
+    s.add_argument("--out", required=True, help="output policy .safetensors file")
+    s.set_defaults(func=cmd_import_sb3)
 
     s = sub.add_parser("bench", help="measure speed against the peers (prints figures)")
     s.add_argument(

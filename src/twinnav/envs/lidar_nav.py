@@ -19,7 +19,12 @@ TD3 baseline's shaping v/2 - |omega|/2 - r3/2 with r3 = max(0, 1 m - minimum lid
 
 ## Episode end
 Terminated on reaching the goal or a collision; truncated after the scenario's ``max_steps``
-(500). The step that enters an obstacle is reported as a collision (``info["collision"]``).
+(500 in the train and test scenarios; ``config.max_steps`` overrides it). The registered spec
+carries ``max_episode_steps=500``, so ``gym.make`` adds ``TimeLimit(500)``: its count and the env's
+own restart together at ``reset`` and end the episode at the same step; for a scenario with another
+limit pass it as ``gym.make(..., max_episode_steps=N)`` (docs/GYM.md). A goal or collision on the
+last step is terminated, not truncated (the wrapper then sets both). The step that enters an
+obstacle is reported as a collision (``info["collision"]``).
 
 ## Arguments
 ``scenario`` (a built-in name, a YAML path or a :class:`~twinnav.sim.scenario.Scenario`),
@@ -74,6 +79,11 @@ class LidarNavEnv(gym.Env):
         self.observation_space = observation_space(self.config, diag)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.trail: list[tuple[float, float]] = []
+
+    @property
+    def max_episode_steps(self) -> int:
+        """The step after which the env itself truncates (scenario's or config's ``max_steps``)."""
+        return int(self.core.max_steps[0])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

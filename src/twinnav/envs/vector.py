@@ -4,6 +4,10 @@ Autoreset is ``SAME_STEP``: a world that ends an episode is reset within the sam
 observation returned is the new episode's first, the last one of the old episode is in
 ``info["final_obs"]`` (an (N, 24) array, valid where ``info["_final_obs"]``). World i seeded with
 ``seed + i`` plays exactly the episodes of a single env seeded with ``seed + i``.
+
+Each world truncates after its scenario's ``max_steps`` (or ``config.max_steps``);
+``max_episode_steps`` (what ``gym.make_vec`` passes from the registered spec) overrides it for
+every world, so the vector env and a ``TimeLimit``-wrapped single env end episodes alike.
 """
 
 from __future__ import annotations
@@ -25,7 +29,13 @@ class LidarNavVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int, scenario: str | Scenario | list = "train", config=None):
+    def __init__(
+        self,
+        num_envs: int,
+        scenario: str | Scenario | list = "train",
+        config=None,
+        max_episode_steps: int | None = None,
+    ):
         if isinstance(scenario, list | tuple):
             scs = [resolve_scenario(s) for s in scenario]
             if len(scs) != num_envs:
@@ -36,6 +46,10 @@ class LidarNavVectorEnv(VectorEnv):
         self.config = resolve_config(config)
         self.num_envs = num_envs
         self.core = NavCore(scs, num_envs, self.config)
+        if max_episode_steps is not None:
+            if int(max_episode_steps) < 1:
+                raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+            self.core.max_steps[:] = int(max_episode_steps)
         diag = max(float(np.hypot(s.width, s.height)) for s in scs)
         self.single_observation_space = observation_space(self.config, diag)
         self.single_action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
@@ -46,10 +60,21 @@ class LidarNavVectorEnv(VectorEnv):
         self.episode_return = np.zeros(num_envs)
         self.episode_length = np.zeros(num_envs, np.int64)
 
-    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+    @property
+    def max_episode_steps(self) -> np.ndarray:
+        """Each world's step limit (a copy)."""
+        return self.core.max_steps.copy()
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Start a new episode in every world; ``seed``: an int (world i gets ``seed + i``) or one
+        seed per world (None keeps that world's generator running)."""
         if seed is not None:
             seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"{len(seeds)} seeds given for {self.num_envs} environments")
+            for i, s in enumerate(seeds):
+                if s is not None:
+                    self._rngs[i] = seeding.np_random(int(s))[0]
         for i in range(self.num_envs):
             self._reset_world(i)
         self.episode_return[:] = 0
