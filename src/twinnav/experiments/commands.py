@@ -266,6 +266,7 @@ def export(args) -> int:
     from twinnav.experiments.missions import load_pretrained
 
     pre = load_pretrained(args.model)
-    export_onnx(pre.agent, args.onnx, pre.nav.obs_dim)
+    # a policy file loads as an actor-only wrapper: export its actor (a run folder: the agent)
+    export_onnx(getattr(pre.agent, "policy", pre.agent).actor, args.onnx, pre.nav.obs_dim)
     print(f"wrote {args.onnx} (input 'obs' [batch, {pre.nav.obs_dim}], output 'action' [batch, 2])")
     return 0
