@@ -1,8 +1,8 @@
 """import-sb3: a real SB3 TD3 archive becomes a twinnav policy that acts like SB3's predict."""
 
 import io
-import re
 import json
+import re
 import zipfile
 from pathlib import Path
 
@@ -25,12 +25,15 @@ from twinnav.errors import CheckpointError  # noqa: E402
 @pytest.fixture(scope="module")
 def sb3_model(tmp_path_factory):
     """A tiny TD3 (hidden 32/16, not ours) trained 300 steps on the twinnav env, saved."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny matmuls: extra threads only spin on a busy machine
     env = gym.make(ENV_ID, scenario="train")
     model = TD3(
         "MlpPolicy", env, policy_kwargs={"net_arch": [32, 16]}, learning_starts=100,
-        batch_size=32, seed=0, device="cpu",
+        batch_size=32, buffer_size=2000, seed=0, device="cpu",
     )  # fmt: skip
     model.learn(300)
+    torch.set_num_threads(threads)
     path = tmp_path_factory.mktemp("sb3") / "model.zip"
     model.save(path)
     return model, path

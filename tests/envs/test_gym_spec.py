@@ -1,4 +1,4 @@
-"""Registration by ``import twinnav``, the spec's time limit and truncation as Gymnasium defines it."""
+"""Registration by ``import twinnav``, the spec's time limit, truncation as Gymnasium defines it."""
 
 import subprocess
 import sys
@@ -20,7 +20,8 @@ def test_import_twinnav_alone_registers_the_id_and_stays_light():
     code = (
         "import sys, twinnav, gymnasium as gym\n"
         f"spec = gym.spec({ENV_ID!r})\n"
-        "heavy = [m for m in ('torch', 'numba', 'twinnav.sim', 'twinnav.agent') if m in sys.modules]\n"
+        "heavy = [m for m in ('torch', 'numba', 'twinnav.sim', 'twinnav.agent')\n"
+        "         if m in sys.modules]\n"
         "env = gym.make(spec.id)\n"
         "print(spec.max_episode_steps, env.spec.max_episode_steps, heavy)\n"
     )

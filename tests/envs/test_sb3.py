@@ -88,12 +88,17 @@ def test_td3_learns_on_the_batched_vec_env():
     env = VecMonitor(make_sb3_vec_env(4, "train", seed=0))
     model = TD3(
         "MlpPolicy", env, policy_kwargs={"net_arch": [32, 32]}, learning_starts=100,
-        batch_size=32, seed=0, device="cpu",
+        batch_size=32, buffer_size=2000, seed=0, device="cpu",
     )  # fmt: skip
     before = [p.detach().clone() for p in model.actor.parameters()]
-    model.learn(500)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny matmuls: extra threads only spin on a busy machine
+    try:
+        model.learn(500)
+    finally:
+        torch.set_num_threads(threads)
     assert model.num_timesteps >= 500
-    assert any(not torch.equal(a, b) for a, b in zip(before, model.actor.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.actor.parameters(), strict=True))
 
 
 def test_without_sb3_one_line_error(monkeypatch):

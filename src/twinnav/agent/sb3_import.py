@@ -8,13 +8,14 @@ files. :func:`import_sb3_td3` reads two members only:
   ``stable_baselines3.td3.policies``: TD3, or DDPG, which shares it), the observation and action
   spaces (``Box`` of ``(obs_dim,)`` and ``[-1, 1]^2``) and the activation (ReLU, the default);
 * ``policy.pth``: loaded with ``torch.load(..., weights_only=True)`` from the member's bytes
-  (torch's restricted unpickler: tensors and plain containers, no code); only ``actor.mu.*`` is read.
+  (torch's restricted unpickler: tensors and plain containers, no code); only ``actor.mu.*``
+  is read.
 
 SB3's MLP actor ``mu = Linear, ReLU, Linear, ReLU, Linear, Tanh`` is exactly twinnav's
-:class:`~twinnav.agent.networks.Actor` (``l1``, ``l2``, ``l3``, tanh output) with SB3's hidden sizes,
-so the weights are copied one to one and the file drives ``twin``, ``eval`` and ``export``. Any
-other shape (not two hidden layers, another activation, a feature extractor with weights) and
-any broken archive raise one :class:`~twinnav.errors.CheckpointError`.
+:class:`~twinnav.agent.networks.Actor` (``l1``, ``l2``, ``l3``, tanh output) with SB3's hidden
+sizes, so the weights are copied one to one and the file drives ``twin``, ``eval`` and
+``export``. Any other shape (not two hidden layers, another activation, a feature extractor with
+weights) and any broken archive raise one :class:`~twinnav.errors.CheckpointError`.
 """
 
 from __future__ import annotations
@@ -47,7 +48,9 @@ def _member(path: Path, zf: zipfile.ZipFile, name: str) -> bytes:
     try:
         info = zf.getinfo(name)
     except KeyError:
-        raise CheckpointError(path, f"no '{name}' in the archive: not a stable-baselines3 model")
+        raise CheckpointError(
+            path, f"no '{name}' in the archive: not a stable-baselines3 model"
+        ) from None
     if info.file_size > MAX_MEMBER_BYTES:
         raise CheckpointError(path, f"'{name}' unpacks to {info.file_size} bytes, too large")
     try:
@@ -117,7 +120,9 @@ def _mu_layers(path: Path, state: dict) -> list[tuple[torch.Tensor, torch.Tensor
     return layers
 
 
-def read_sb3_actor(path: str | os.PathLike[str], nav: NavConfig | None = None) -> tuple[Actor, dict]:
+def read_sb3_actor(
+    path: str | os.PathLike[str], nav: NavConfig | None = None
+) -> tuple[Actor, dict]:
     """Actor and a meta dict from the SB3 TD3 archive at ``path`` (see the module docstring)."""
     path = Path(path)
     nav = nav or NavConfig()
@@ -132,7 +137,9 @@ def read_sb3_actor(path: str | os.PathLike[str], nav: NavConfig | None = None) -
         try:
             data = json.loads(raw.decode("utf-8"))
         except (UnicodeDecodeError, ValueError):
-            raise CheckpointError(path, "'data' is not JSON: not a stable-baselines3 model")
+            raise CheckpointError(
+                path, "'data' is not JSON: not a stable-baselines3 model"
+            ) from None
         _check_data(path, data, nav.obs_dim)
         blob = _member(path, zf, "policy.pth")
         version = zf.read("_stable_baselines3_version").decode(errors="replace").strip()[:20] if (
@@ -148,7 +155,8 @@ def read_sb3_actor(path: str | os.PathLike[str], nav: NavConfig | None = None) -
     layers = _mu_layers(path, state)
     if len(layers) != 3:
         raise CheckpointError(
-            path, f"actor has {len(layers) - 1} hidden layers; twinnav's actor has 2 (net_arch=[a, b])"
+            path,
+            f"actor has {len(layers) - 1} hidden layers; twinnav's actor has 2 (net_arch=[a, b])",
         )
     (w1, b1), (w2, b2), (w3, b3) = layers
     if w1.shape[1] != nav.obs_dim or w3.shape[0] != 2:
