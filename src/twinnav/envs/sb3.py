@@ -14,7 +14,7 @@ SB3 rejects Gymnasium's ``VectorEnv``; :class:`SB3VecEnv` puts SB3's own ``VecEn
   world, ``max_episode_steps`` per world, ``render_mode``); ``env_method`` calls the batched env's
   methods once for all worlds.
 
-stable-baselines3 is optional (the ``bench`` extra); it is imported here only.
+stable-baselines3 is optional (the ``sb3`` or ``bench`` extra); it is imported here only.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ try:
 except ImportError:  # pragma: no cover - exercised only without the extra
     VecEnv = None
 
-_MISSING = "stable-baselines3 is not installed: pip install 'twinnav[bench]' (or stable-baselines3)"
+_MISSING = "stable-baselines3 is not installed: pip install 'twinnav[sb3]'"
 _PER_WORLD = ("scenario", "max_episode_steps")
 
 
