@@ -199,6 +199,18 @@ def add_export(sub) -> None:
     s.set_defaults(run="twinnav.cli.learning:export")
 
 
+
+def add_import_sb3(sub) -> None:
+    s = sub.add_parser(
+        "import-sb3",
+        help="turn a stable-baselines3 TD3 model.zip into a policy file for --model",
+        description="Read only the actor's weights of an SB3 TD3 archive (nothing is unpickled) "
+        "and write them as a twinnav policy file that twin, eval and export accept.",
+    )
+    s.add_argument("archive", type=v.text, help="the SB3 model .zip (TD3 MlpPolicy, 2 ReLU layers)")
+    s.add_argument("--out", required=True, type=v.text, help="output policy .safetensors file")
+    s.set_defaults(run="twinnav.cli.learning:import_sb3")
+
 def add_bench(sub) -> None:
     s = sub.add_parser("bench", help="measure speed against the peers (prints figures)")
     s.add_argument(
@@ -214,7 +226,7 @@ def add_bench(sub) -> None:
 
 COMMANDS = (
     add_demo, add_scenarios, add_sim, add_train, add_eval, add_twin, add_reproduce, add_robot_sim,
-    add_export, add_bench,
+    add_export, add_import_sb3, add_bench,
 )  # fmt: skip
 
 
