@@ -1,4 +1,4 @@
-"""``twinnav train``, ``eval``, ``export``, ``import-sb3`` and ``bench``: checks, then the experiments layer."""
+"""``twinnav train``, ``eval``, ``export``, ``import-sb3``, ``bench``: checks, then experiments."""
 
 from __future__ import annotations
 
