@@ -2,7 +2,8 @@
 
 TD3 (the pre-trained policy drives the robot on its raw scans), TD3DT (the twin with retraining)
 and the human-assisted twin (the scripted operator) run missions on the test scenarios under a
-reality profile over several seeds, one worker process per core. ``DIR/README.md`` gets the table
+reality profile over several seeds, as tasks of the execution layer (one
+worker process per core, or a Ray cluster with ``--ray``). ``DIR/README.md`` gets the table
 with 95 % intervals (Wilson for rates, t for times) beside the paper's published numbers, the
 mission-level figures, and PNG figures; ``DIR/results.json`` every number.
 """
@@ -11,13 +12,18 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from twinnav.experiments.execution import (
+    Task,
+    make_backend,
+    raise_failures,
+    retry_report,
+    run_tasks,
+)
 from twinnav.experiments.stats import mean_ci, wilson
 
 METHODS = ("td3", "td3dt", "hitl")
@@ -30,33 +36,32 @@ PAPER = {
     "td3dt": {"success": 70, "collision": 20, "timeout": 10, "travel_s": 14},
 }
 
-_WORKER: dict = {}
 
-
-def _init_worker(model, retrain_seconds):
-    import torch
-
-    from twinnav.experiments.missions import load_pretrained
-
-    torch.set_num_threads(1)
-    _WORKER.update(pre=load_pretrained(model), retrain_seconds=retrain_seconds)
-
-
-def _job(args):
+def mission_task(inputs: dict, workdir) -> dict:
+    """One mission as an execution-layer task (pool or Ray): the pre-trained model is loaded
+    once per worker process; returns the mission report with its trajectory."""
     from twinnav.experiments.commands import _human
-    from twinnav.experiments.missions import rehearsal_buffers, run_mission
+    from twinnav.experiments.execution import worker_cache
+    from twinnav.experiments.missions import load_pretrained, rehearsal_buffers, run_mission
     from twinnav.twin.retrain import RetrainSettings
     from twinnav.twin.runtime import TwinSettings
 
-    scenario, method, seed, reality = args
-    pre = _WORKER["pre"]
+    scenario, method, seed = inputs["scenario"], inputs["method"], inputs["seed"]
+    pre = worker_cache(("pretrained", inputs["model"]), lambda: load_pretrained(inputs["model"]))
     buffers = None
     if method != "td3":
         buffers = pre.buffers or rehearsal_buffers(pre.agent, pre.nav, seed=seed)
-    st = TwinSettings(retrain=RetrainSettings(max_seconds=_WORKER["retrain_seconds"]))
+    st = TwinSettings(retrain=RetrainSettings(max_seconds=inputs["retrain_seconds"]))
     human = _human(method, "scripted", scenario, seed)
     rep = run_mission(
-        scenario, method, pre, reality=reality, seed=seed, human=human, settings=st, buffers=buffers
+        scenario,
+        method,
+        pre,
+        reality=inputs["reality"],
+        seed=seed,
+        human=human,
+        settings=st,
+        buffers=buffers,
     )
     d = rep.to_dict()
     d["trajectory"] = [list(p) for p in rep.trajectory]
@@ -73,28 +78,48 @@ def run(
     retrain_seconds: float | None = None,
     scenarios=SCENARIOS,
     log=print,
+    backend=None,
 ) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     seeds = seeds or (1 if quick else 3)
     retrain_seconds = retrain_seconds or (20.0 if quick else 60.0)
-    workers = workers or max(1, len(os.sched_getaffinity(0)))
-    jobs = [(sc, m, s, reality) for s in range(seeds) for sc in scenarios for m in METHODS]
+    backend = backend or make_backend(workers)
+    model = str(model) if model else None
+    tasks = [
+        Task(
+            f"{sc}/{m}/{s}",
+            "twinnav.experiments.reproduce:mission_task",
+            {
+                "scenario": sc,
+                "method": m,
+                "seed": s,
+                "reality": reality,
+                "model": model,
+                "retrain_seconds": retrain_seconds,
+            },
+        )  # fmt: skip
+        for s in range(seeds)
+        for sc in scenarios
+        for m in METHODS
+    ]
     log(
-        f"{len(jobs)} missions ({len(scenarios)} scenarios x {len(METHODS)} methods x {seeds} "
-        f"seeds) on {workers} worker processes"
+        f"{len(tasks)} missions ({len(scenarios)} scenarios x {len(METHODS)} methods x {seeds} "
+        f"seeds) on {backend.describe()}"
     )
     t0 = time.perf_counter()
-    missions = []
-    with ProcessPoolExecutor(
-        workers, initializer=_init_worker, initargs=(model, retrain_seconds)
-    ) as pool:
-        for d in pool.map(_job, jobs):
-            missions.append(d)
+
+    def done(o):
+        if o.status == "ok":
+            d = o.result
             log(
                 f"[{time.perf_counter() - t0:6.0f} s] {d['scenario']:13s} {d['method']:6s} "
-                f"seed {d['seed']}: {d['outcome']}"
+                f"seed {d['seed']}: {d['outcome']} ({o.worker.get('host')}:{o.worker.get('pid')})"
             )
+
+    outcomes = run_tasks(tasks, backend, on_done=done, log=log)
+    raise_failures(outcomes)
+    missions = [{**o.result, "worker": o.worker, "attempts": o.attempts} for o in outcomes]
     results = {
         "quick": quick,
         "seeds": seeds,
@@ -103,6 +128,8 @@ def run(
         "wall_s": time.perf_counter() - t0,
         "methods": {},
         "paper": PAPER,
+        "backend": backend.describe(),
+        "retried": retry_report(outcomes),
     }
     for m in METHODS:
         results["methods"][m] = _method_stats([d for d in missions if d["method"] == m])
@@ -113,6 +140,8 @@ def run(
 
     write_json(out / "results.json", results)
     write_text(out / "README.md", _readme(results, figures))
+    for line in results["retried"]:
+        log(f"retried: {line}")
     log(f"wrote {out / 'README.md'} and {out / 'results.json'} in {results['wall_s']:.0f} s")
     return results
 
@@ -367,5 +396,13 @@ def main(args) -> int:
         print(f"pre-training for up to {settings.max_minutes:g} min into {run_dir}")
         Trainer(run_dir, settings, cfg).run()
         model = str(run_dir)
-    run(args.out, quick=args.quick, seeds=args.seeds, model=model, reality=args.reality)
+    backend = make_backend(getattr(args, "workers", None), getattr(args, "ray", None))
+    run(
+        args.out,
+        quick=args.quick,
+        seeds=args.seeds,
+        model=model,
+        reality=args.reality,
+        backend=backend,
+    )
     return 0

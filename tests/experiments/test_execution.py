@@ -1,0 +1,155 @@
+"""The execution layer on its two backends: a local process pool and a real two-node local Ray
+(a head and a second node on this machine, 1 CPU each); no mocks."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from twinnav.errors import UserError
+from twinnav.experiments.execution import (
+    PoolBackend,
+    Task,
+    raise_failures,
+    retry_report,
+    run_tasks,
+)
+
+PROBE = "twinnav.experiments.execution:probe"
+
+
+def test_importing_the_layer_does_not_import_ray():
+    code = "import sys, twinnav.experiments.execution; print('ray' in sys.modules)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
+    )
+    assert out.stdout.strip() == "False"
+
+
+def _batch(tmp_path, n=3):
+    return [
+        Task(f"t{i}", PROBE, {"value": i, "files": {"out.txt": f"task {i}"}}, tmp_path / f"t{i}")
+        for i in range(n)
+    ]
+
+
+def test_pool_runs_tasks_in_order_and_writes_their_files(tmp_path):
+    outs = run_tasks(_batch(tmp_path), PoolBackend(2))
+    assert [o.status for o in outs] == ["ok"] * 3
+    assert [o.result["value"] for o in outs] == [0, 1, 2]
+    assert (tmp_path / "t2" / "out.txt").read_text() == "task 2"
+    assert all(o.worker["pid"] != os.getpid() and o.worker["host"] for o in outs)
+
+
+def test_pool_retries_a_killed_worker_and_reports_it(tmp_path):
+    tasks = [Task("dies", PROBE, {"value": 7, "die_first": True}), Task("fine", PROBE, {})]
+    outs = run_tasks(tasks, PoolBackend(1), max_retries=2)
+    dies = outs[0]
+    assert dies.status == "ok" and dies.result == {"value": 7, "attempt": 2}
+    assert dies.attempts == 2 and "worker process died" in dies.retries[0]
+    assert retry_report(outs)[0].startswith("dies: attempt 1")
+
+
+def test_pool_retries_are_bounded(tmp_path):
+    # dies on attempt 1 and max_retries=0: one attempt, then failed, no loop
+    outs = run_tasks([Task("dies", PROBE, {"die_first": True})], PoolBackend(1), max_retries=0)
+    assert outs[0].status == "failed" and outs[0].attempts == 1
+    with pytest.raises(UserError, match="task dies"):
+        raise_failures(outs)
+
+
+def test_bad_input_fails_once_with_its_message():
+    outs = run_tasks([Task("bad", PROBE, {"fail": "no such scenario 'x'"})], PoolBackend(1))
+    assert outs[0].status == "error" and outs[0].attempts == 1
+    with pytest.raises(UserError, match="probe: no such scenario 'x'"):
+        raise_failures(outs)
+
+
+def test_duplicate_keys_are_refused():
+    with pytest.raises(UserError, match="unique"):
+        run_tasks([Task("a", PROBE), Task("a", PROBE)], PoolBackend(1))
+
+
+# -- a real local Ray: a head and a second node, 1 CPU each ------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    ray = pytest.importorskip("ray", reason="Ray is not installed (the `ray` extra)")
+    from ray.cluster_utils import Cluster
+
+    mem = 80 * 2**20
+    cluster = Cluster(
+        initialize_head=True, head_node_args={"num_cpus": 1, "object_store_memory": mem}
+    )
+    cluster.add_node(num_cpus=1, object_store_memory=mem)
+    ray.init(address=cluster.address)
+    cluster.wait_for_nodes()
+    from twinnav.experiments.execution import RayBackend
+
+    yield RayBackend(cluster.address)
+    ray.shutdown()
+    cluster.shutdown()
+
+
+def test_ray_brings_files_back_and_names_the_nodes(ray_cluster, tmp_path):
+    tasks = [
+        Task(
+            f"t{i}",
+            PROBE,
+            {"value": i, "sleep_s": 0.5, "files": {"o.txt": f"{i}"}},
+            tmp_path / f"t{i}",
+        )
+        for i in range(4)
+    ]
+    outs = run_tasks(tasks, ray_cluster)
+    assert [o.result["value"] for o in outs] == [0, 1, 2, 3]
+    assert (tmp_path / "t3" / "o.txt").read_text() == "3"
+    assert all(o.worker["node_id"] for o in outs)
+    assert len({o.worker["node_id"] for o in outs}) == 2  # 4 half-second tasks on 2 one-CPU nodes
+
+
+def test_ray_ships_an_earlier_folder_to_the_task(ray_cluster, tmp_path):
+    dest = tmp_path / "run"
+    dest.mkdir()
+    (dest / "old.txt").write_text("from an earlier attempt")
+    run_tasks([Task("r", PROBE, {"files": {"new.txt": "x"}}, dest)], ray_cluster)
+    assert (dest / "old.txt").read_text() == "from an earlier attempt"
+    assert (dest / "new.txt").read_text() == "x"
+
+
+def test_ray_and_pool_give_the_same_seeded_results(ray_cluster, tmp_path):
+    tasks = [
+        Task(
+            f"m{s}",
+            "twinnav.experiments.reproduce:mission_task",
+            {
+                "scenario": "test-static",
+                "method": "td3",
+                "seed": s,
+                "reality": "default",
+                "model": None,
+                "retrain_seconds": 1.0,
+            },
+        )  # fmt: skip
+        for s in range(2)
+    ]
+    pool = run_tasks(tasks, PoolBackend(2))
+    ray = run_tasks(tasks, ray_cluster)
+    strip = lambda o: {k: v for k, v in o.result.items() if k not in ("worker", "wall_s")}  # noqa: E731
+    assert [o.status for o in pool + ray] == ["ok"] * 4
+    assert [strip(o) for o in pool] == [strip(o) for o in ray]
+
+
+def test_ray_retries_a_killed_worker(ray_cluster):
+    outs = run_tasks([Task("dies", PROBE, {"value": 1, "die_first": True})], ray_cluster)
+    assert outs[0].status == "ok" and outs[0].result == {"value": 1, "attempt": 2}
+    assert outs[0].attempts == 2 and "WorkerCrashedError" in outs[0].retries[0]
+
+
+def test_ray_bad_input_fails_once(ray_cluster):
+    outs = run_tasks([Task("bad", PROBE, {"fail": "bad reality 'y'"})], ray_cluster)
+    assert outs[0].status == "error" and outs[0].attempts == 1
+    with pytest.raises(UserError, match="bad reality 'y'"):
+        raise_failures(outs)
