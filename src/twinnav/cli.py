@@ -81,6 +81,21 @@ def cmd_reproduce(args) -> int:
     return reproduce_main(args)
 
 
+def cmd_sweep(args) -> int:
+    from twinnav.experiments.sweep import main as sweep_main
+
+    return sweep_main(args)
+
+
+def _execution_arguments(s) -> None:
+    """--workers / --ray: where the tasks run (docs/CLUSTER.md)."""
+    g = s.add_mutually_exclusive_group()
+    g.add_argument(
+        "--workers", type=int, default=None, help="local worker processes (default: cores)"
+    )
+    g.add_argument("--ray", metavar="ADDRESS", help="run on Ray: a cluster address, or auto")
+
+
 def cmd_robot_sim(args) -> int:
     from twinnav.robots.robot_sim import run_from_args
 
@@ -260,7 +275,21 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--train", action="store_true", help="pre-train a model first")
     s.add_argument("--model", help="policy run folder (default: the shipped model)")
     s.add_argument("--reality", default="default", help="reality profile (default: default)")
+    _execution_arguments(s)
     s.set_defaults(func=cmd_reproduce)
+
+    s = sub.add_parser(
+        "sweep",
+        help="train a grid (seeds x TD3 config overrides) and evaluate each run",
+        description="Train and evaluate every run of SWEEP.yaml (docs/CLUSTER.md); one folder "
+        "per run, summary.{csv,json,md} and sweep.png; finished runs are kept, interrupted ones "
+        "resume from their checkpoint.",
+    )
+    s.add_argument("sweep", metavar="SWEEP.yaml", help="the sweep file")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--max-retries", type=int, default=2, help="retries of a lost run (default 2)")
+    _execution_arguments(s)
+    s.set_defaults(func=cmd_sweep)
 
     s = sub.add_parser(
         "robot-sim",
@@ -281,9 +310,10 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("bench", help="measure speed against the peers (prints figures)")
     s.add_argument(
         "what",
-        choices=["sim", "td3", "twin", "retrain", "ros2"],
+        choices=["sim", "td3", "twin", "retrain", "ros2", "cluster"],
         help="sim: simulator vs IR-SIM; td3: updates/s vs stable-baselines3; twin: "
-        "control-cycle latency; retrain: hitl vs td3dt; ros2: DDS latency",
+        "control-cycle latency; retrain: hitl vs td3dt; ros2: DDS latency; cluster: Ray vs "
+        "the pool",
     )
     s.add_argument("--json", help="also write the figures to this JSON file")
     s.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")

@@ -17,6 +17,12 @@ from twinnav.experiments.execution import (
 )
 
 PROBE = "twinnav.experiments.execution:probe"
+TINY = """
+seeds: 1
+config: {hidden: [16, 16], replay_size: 2000, priority_size: 2000}
+train: {episodes: 2, envs: 2, learning_starts: 20, eval_every: 0, nav: {max_steps: 20}}
+eval: {scenarios: [test-static], episodes: 1}
+"""
 
 
 def test_importing_the_layer_does_not_import_ray():
@@ -119,27 +125,35 @@ def test_ray_ships_an_earlier_folder_to_the_task(ray_cluster, tmp_path):
     assert (dest / "new.txt").read_text() == "x"
 
 
-def test_ray_and_pool_give_the_same_seeded_results(ray_cluster, tmp_path):
+def test_ray_and_pool_give_the_same_seeded_results(ray_cluster):
     tasks = [
         Task(
-            f"m{s}",
-            "twinnav.experiments.reproduce:mission_task",
+            f"e{s}",
+            "twinnav.experiments.sweep:eval_task",
             {
-                "scenario": "test-static",
-                "method": "td3",
-                "seed": s,
-                "reality": "default",
                 "model": None,
-                "retrain_seconds": 1.0,
+                "scenarios": ["test-static", "test-close"],
+                "episodes": 2,
+                "seed": 10 * s,
             },
         )  # fmt: skip
         for s in range(2)
     ]
     pool = run_tasks(tasks, PoolBackend(2))
     ray = run_tasks(tasks, ray_cluster)
-    strip = lambda o: {k: v for k, v in o.result.items() if k not in ("worker", "wall_s")}  # noqa: E731
     assert [o.status for o in pool + ray] == ["ok"] * 4
-    assert [strip(o) for o in pool] == [strip(o) for o in ray]
+    assert [o.result for o in pool] == [o.result for o in ray]
+
+
+def test_ray_brings_a_training_run_folder_back(ray_cluster, tmp_path):
+    from twinnav.experiments.sweep import run_sweep
+
+    (tmp_path / "s.yaml").write_text(TINY)
+    summary = run_sweep(tmp_path / "s.yaml", tmp_path / "out", ray_cluster, log=lambda m: None)
+    row = summary["runs"][0]
+    assert row["status"] == "ok" and row["node_id"]
+    run = tmp_path / "out" / "runs" / row["key"]
+    assert (run / "train" / "policy.safetensors").is_file() and (run / "train.log").is_file()
 
 
 def test_ray_retries_a_killed_worker(ray_cluster):

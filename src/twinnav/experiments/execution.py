@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import io
+import multiprocessing
 import os
 import shutil
 import socket
@@ -210,7 +211,10 @@ class PoolBackend:
 
     def submit(self, task: Task, files_in, job: str, attempt: int):
         if self.pool is None:
-            self.pool = ProcessPoolExecutor(self.workers)
+            # forkserver: workers fork from a clean server, never from a driver whose torch or
+            # OpenMP threads are running (a fork of those can deadlock in the child)
+            ctx = multiprocessing.get_context("forkserver")
+            self.pool = ProcessPoolExecutor(self.workers, mp_context=ctx)
         dest = str(task.dest) if task.dest else None
         return self.pool.submit(execute, task, dest, None, False, job, attempt)
 
