@@ -175,6 +175,9 @@ def _safe(key: str) -> str:
     return "".join(c if c.isalnum() or c in "-_.=" else "_" for c in key)
 
 
+PROBE_FN = "twinnav.experiments.execution:probe"
+
+
 def probe(inputs: dict, workdir: Path) -> dict:
     """The layer's own check task: sleeps ``sleep_s``, raises a UserError for ``fail``, writes
     ``files`` ({name: text}), and with ``die_first`` kills its own process on the first attempt
@@ -334,11 +337,13 @@ def run_tasks(
     max_retries: int = 2,
     on_done: Callable[[Outcome], None] | None = None,
     log: Callable[[str], None] = lambda m: None,
+    close: bool = True,
 ) -> list[Outcome]:
     """Run ``tasks`` on ``backend`` (default: the pool); outcomes in task order.
 
     At most ``backend.slots()`` tasks are in flight (so a lost pool or a Ctrl-C touches few);
-    ``on_done`` sees each outcome as it finishes, before the next is awaited.
+    ``on_done`` sees each outcome as it finishes, before the next is awaited; ``close=False``
+    keeps the backend's workers for another batch.
     """
     tasks = list(tasks)
     if len({t.key for t in tasks}) != len(tasks):
@@ -396,7 +401,8 @@ def run_tasks(
     finally:
         if running:
             backend.cancel(list(running))
-        backend.close()
+        if close:
+            backend.close()
     return [outcomes[t.key] for t in tasks]
 
 
