@@ -249,12 +249,23 @@ def train_run_task(inputs: dict, workdir: Path) -> dict:
         run_episodes(trainer.agent.act, ev["scenarios"], ev["episodes"], ev["seed"], trainer.nav)
     )
     write_json(workdir / "eval.json", res)
+    _keep_latest_checkpoint(run_dir)
     return {
         "train": result,
         "eval": res,
         "resumed": resumed,
         "task_wall_s": time.perf_counter() - t0,
     }
+
+
+def _keep_latest_checkpoint(run_dir: Path) -> None:
+    """Drop all checkpoints but the one ``latest`` names: the run folder travels back whole."""
+    import shutil
+
+    latest = (run_dir / "latest").read_text().strip()
+    for d in run_dir.glob("ckpt-*"):
+        if d.is_dir() and d.name != latest:
+            shutil.rmtree(d)
 
 
 def eval_task(inputs: dict, workdir: Path) -> dict:
