@@ -167,3 +167,21 @@ def test_ray_bad_input_fails_once(ray_cluster):
     assert outs[0].status == "error" and outs[0].attempts == 1
     with pytest.raises(UserError, match="bad reality 'y'"):
         raise_failures(outs)
+
+
+def test_an_interrupt_cancels_what_runs_and_keeps_what_finished(tmp_path):
+    tasks = [
+        Task("quick", PROBE, {"files": {"done.txt": "kept"}}, tmp_path / "quick"),
+        Task("slow", PROBE, {"sleep_s": 60}, tmp_path / "slow"),
+    ]
+    backend = PoolBackend(2)
+    seen = []
+
+    def interrupt(o):  # Ctrl-C arrives once the quick task is back
+        seen.append((o.key, o.status))
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_tasks(tasks, backend, on_done=interrupt)
+    assert seen == [("quick", "ok")] and (tmp_path / "quick" / "done.txt").read_text() == "kept"
+    assert backend.pool is None  # its processes were stopped, the slow task with them
