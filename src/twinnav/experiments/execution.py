@@ -168,6 +168,8 @@ def execute(task: Task, workdir: str | None, files_in, ship: bool, job: str, att
         return "error", e, worker, None
     files = _zip_dir(wd) if ship else None
     shutil.rmtree(scratch, ignore_errors=True)
+    with contextlib.suppress(OSError):
+        scratch.parent.rmdir()  # the job's folder, once its last task on this node is gone
     return "ok", result, worker, files
 
 
