@@ -178,7 +178,34 @@ def add_reproduce(sub) -> None:
     g.add_argument("--train", action="store_true", help="pre-train a model first")
     s.add_argument("--model", type=v.text, help="policy run folder (default: the shipped model)")
     s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
+    _execution_arguments(s)
     s.set_defaults(run="twinnav.cli.missions:reproduce")
+
+
+def _execution_arguments(s) -> None:
+    """--workers / --ray: where the tasks run (docs/CLUSTER.md)."""
+    g = s.add_mutually_exclusive_group()
+    g.add_argument(
+        "--workers", type=v.workers, default=None, help="local worker processes (default: cores)"
+    )
+    g.add_argument("--ray", metavar="ADDRESS", type=v.text, help="run on Ray: an address or auto")
+
+
+def add_sweep(sub) -> None:
+    s = sub.add_parser(
+        "sweep",
+        help="train a grid (seeds x TD3 config overrides) and evaluate each run",
+        description="Train and evaluate every run of SWEEP.yaml (docs/CLUSTER.md); one folder "
+        "per run, summary.{csv,json,md} and sweep.png; finished runs are kept, interrupted ones "
+        "resume from their checkpoint.",
+    )
+    s.add_argument("sweep", metavar="SWEEP.yaml", type=v.text, help="the sweep file")
+    s.add_argument("--out", required=True, type=v.text, help="output folder")
+    s.add_argument(
+        "--max-retries", type=v.retries, default=2, help="retries of a lost run (default 2)"
+    )
+    _execution_arguments(s)
+    s.set_defaults(run="twinnav.cli.missions:sweep")
 
 
 def add_robot_sim(sub) -> None:
@@ -199,7 +226,6 @@ def add_export(sub) -> None:
     s.set_defaults(run="twinnav.cli.learning:export")
 
 
-
 def add_import_sb3(sub) -> None:
     s = sub.add_parser(
         "import-sb3",
@@ -211,13 +237,15 @@ def add_import_sb3(sub) -> None:
     s.add_argument("--out", required=True, type=v.text, help="output policy .safetensors file")
     s.set_defaults(run="twinnav.cli.learning:import_sb3")
 
+
 def add_bench(sub) -> None:
     s = sub.add_parser("bench", help="measure speed against the peers (prints figures)")
     s.add_argument(
         "what",
-        choices=["sim", "td3", "twin", "retrain", "ros2"],
+        choices=["sim", "td3", "twin", "retrain", "ros2", "cluster"],
         help="sim: simulator vs IR-SIM; td3: updates/s vs stable-baselines3; twin: "
-        "control-cycle latency; retrain: hitl vs td3dt; ros2: DDS latency",
+        "control-cycle latency; retrain: hitl vs td3dt; ros2: DDS latency; cluster: Ray vs "
+        "the pool",
     )
     s.add_argument("--json", type=v.text, help="also write the figures to this JSON file")
     s.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
@@ -226,7 +254,7 @@ def add_bench(sub) -> None:
 
 COMMANDS = (
     add_demo, add_scenarios, add_sim, add_train, add_eval, add_twin, add_reproduce, add_robot_sim,
-    add_export, add_import_sb3, add_bench,
+    add_sweep, add_export, add_import_sb3, add_bench,
 )  # fmt: skip
 
 
