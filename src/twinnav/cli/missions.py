@@ -19,7 +19,7 @@ def twin(args) -> int:
     check_scenarios(args.scenario)
     check_reality(args.reality)
     check_outputs(args, files=("gif", "json", "log"))
-    if args.dashboard or (args.teleop == "web" and args.method == "hitl"):
+    if args.dashboard or (args.operator == "web" and args.method == "hitl"):
         check_port_free(args.host, args.port)
     return commands.twin(args)
 

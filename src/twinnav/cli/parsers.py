@@ -40,8 +40,8 @@ def add_demo(sub) -> None:
     s.add_argument("--force", action="store_true", help="overwrite a report already in --out")
     s.add_argument("--scenario", default="test-static", type=v.text, help=SCENARIO_HELP)
     s.add_argument(
-        "--teleop", choices=["scripted", "keyboard"], default="scripted",
-        help="keyboard: you are the operator",
+        "--operator", "--teleop", dest="operator", choices=["scripted", "keyboard"],
+        default="scripted", help="who assists retraining; keyboard: you are the operator",
     )  # fmt: skip
     s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
     s.add_argument("--seed", type=v.seed, default=0)
@@ -123,7 +123,10 @@ def add_eval(sub) -> None:
         help=REALITY_HELP + "; with it, td3 drives a simulated physical robot on raw scans",
     )  # fmt: skip
     s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
-    s.add_argument("--operator", choices=["scripted", "keyboard"], default="scripted")
+    s.add_argument(
+        "--operator", "--teleop", dest="operator", choices=["scripted", "keyboard"],
+        default="scripted", help="who assists retraining with --method hitl",
+    )  # fmt: skip
     s.add_argument("--json", type=v.text, help="write the report to this JSON file")
     s.add_argument("--log", type=v.text, help="record the missions to this MCAP file")
     _retrain_seconds(s, None)
@@ -144,9 +147,26 @@ def add_twin(sub) -> None:
     s.add_argument("--model", type=v.text, help=MODEL_HELP)
     s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
     s.add_argument(
-        "--teleop", choices=["scripted", "keyboard", "web"], default="scripted",
-        help="who assists retraining with --method hitl",
+        "--operator", "--teleop", dest="operator",
+        choices=["scripted", "keyboard", "web", "ros2"], default="scripted",
+        help="who assists retraining with --method hitl; ros2: a geometry_msgs/Twist on "
+        "<namespace>/twin/teleop (teleop_twist_keyboard or teleop_twist_joy, remapped)",
     )  # fmt: skip
+    s.add_argument("--publish", action="store_true",
+                   help="publish twin/markers, twin/mode, twin/path and /tf on ROS 2 for a "
+                   "simulated robot too (always on with --robot ros2)")  # fmt: skip
+    s.add_argument("--map", metavar="FILE.yaml|ros", type=v.text,
+                   help="the known world from a ROS map: a map_server YAML + PGM (SLAM Toolbox's "
+                   "save) or `ros` for the latched nav_msgs/OccupancyGrid on /map")  # fmt: skip
+    s.add_argument(
+        "--start",
+        metavar="X,Y,YAW",
+        type=v.text,
+        help="with --map: the robot's start pose in the map frame (default 0,0,0)",
+    )
+    s.add_argument("--goal", metavar="X,Y|ros", type=v.text,
+                   help="the goal in the map frame, or `ros`: the next goal_pose (rviz2's 2D "
+                   "Goal Pose); with --map the default is ros")  # fmt: skip
     s.add_argument("--gif", type=v.text, help="write an animated GIF of the mission")
     s.add_argument("--json", type=v.text, help="write the mission report as JSON")
     s.add_argument("--log", type=v.text, help="record the mission to this MCAP file")
@@ -178,6 +198,10 @@ def add_reproduce(sub) -> None:
     g.add_argument("--train", action="store_true", help="pre-train a model first")
     s.add_argument("--model", type=v.text, help="policy run folder (default: the shipped model)")
     s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
+    s.add_argument(
+        "--operator", "--teleop", dest="operator", choices=["scripted"], default="scripted",
+        help="who assists hitl: the scripted operator, so the comparison is reproducible",
+    )  # fmt: skip
     _execution_arguments(s)
     s.set_defaults(run="twinnav.cli.missions:reproduce")
 

@@ -26,6 +26,7 @@ from twinnav.experiments.missions import (
     summarize_missions,
 )
 from twinnav.experiments.recording import MissionRecorder
+from twinnav.experiments.ros2_mission import Ros2Session, file_world, wants_ros2
 from twinnav.human.operators import make_operator
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
@@ -263,31 +264,53 @@ def twin(args) -> int:
     for option in ("json", "gif", "log"):
         check_output_file(getattr(args, option, None), f"--{option}")
     load_profile(args.reality)
+    if not wants_ros2(args):
+        sc = file_world(args, sc)  # a bad map or goal fails here, before the model loads
+        pre = load_pretrained(args.model)
+        return _twin_mission(args, sc, pre, _operator(args, sc), None)
     pre = load_pretrained(args.model)
-    if args.teleop == "web" and args.method == "hitl":
+    try:
+        with ros2_setup(args) as (config, note):
+            print(f"ROS 2: namespace {config.namespace}, domain {config.domain_id}, {note}",
+                  file=sys.stderr)  # fmt: skip
+            with Ros2Session(args, sc, config).open() as ros:
+                human = ros.human or _operator(args, ros.scenario)
+                return _twin_mission(args, ros.scenario, pre, human, ros)
+    except ValueError as e:  # a bad namespace, domain id or --peer without --interface
+        raise UserError(f"ROS 2 options: {e}") from None
+
+
+def _operator(args, sc):
+    """The twin's operator; ``ros2`` is made by the ROS 2 session (``Ros2Session``)."""
+    if args.operator == "web" and args.method == "hitl":
         from twinnav.dashboard import WebHuman  # the dashboard extra
 
-        human = WebHuman()
         args.dashboard = True  # the web operator needs the page
-    else:
-        human = make_operator(args.method, args.teleop, sc, args.seed)
+        return WebHuman()
+    if args.operator == "ros2":
+        return None
+    return make_operator(args.method, args.operator, sc, args.seed)
+
+
+def _twin_mission(args, sc, pre, human, ros) -> int:
     recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
-    hooks = MissionHooks(on_cycle=recorder.on_cycle, on_runtime=_twin_watchers(args))
+    hooks = MissionHooks(on_cycle=recorder.on_cycle, on_runtime=_twin_watchers(args, ros))
+    link = ros.link if ros is not None else None
     try:
-        with _robot_setup(args) as ros2_config:
-            rep = run_mission(
-                sc,
-                args.method,
-                pre,
-                settings=_settings(args),
-                reality=args.reality,
-                seed=args.seed,
-                robot=args.robot,
-                human=human,
-                measure_forgetting=args.method != "td3",
-                hooks=hooks,
-                ros2_config=ros2_config,
-            )
+        rep = run_mission(
+            sc,
+            args.method,
+            pre,
+            settings=_settings(args),
+            reality=args.reality,
+            seed=args.seed,
+            robot=args.robot,
+            human=human,
+            measure_forgetting=args.method != "td3",
+            hooks=hooks,
+            ros2_config=ros.config if ros is not None else None,
+            ros2_link=link,
+        )
     finally:
         if hasattr(human, "close"):
             human.close()
@@ -300,17 +323,23 @@ def twin(args) -> int:
     return Outcome(rep.outcome).exit_code  # 0 for a mission that ran; 3 error, 4 robot lost
 
 
-def _twin_watchers(args):
-    """``on_runtime`` of the twin command: stale-data notices, and the dashboard if asked for."""
+def _twin_watchers(args, ros=None):
+    """``on_runtime`` of the twin command: stale-data notices, the live ROS 2 topics, and the
+    dashboard if asked for."""
+    live = ros.live if ros is not None else None
 
     def on_runtime(rt):
         say_stale_data(rt)
+        if live is not None:
+            live.attach(rt)
+        if args.robot != "ros2" and (live is not None or args.dashboard):
+            from twinnav.dashboard import pace  # the dashboard extra
+
+            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
         if not args.dashboard:
             return None
-        from twinnav.dashboard import Dashboard, pace  # the dashboard extra
+        from twinnav.dashboard import Dashboard
 
-        if args.robot != "ros2":
-            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
         dash = Dashboard(rt, host=args.host, port=args.port, token=getattr(args, "token", None),
                          require_token=not getattr(args, "no_token", False))  # fmt: skip
         dash.start()
