@@ -38,18 +38,31 @@ Point = tuple[float, float]
 
 
 def plan_on_grid(
-    clear: np.ndarray, spec: GridSpec, start: Point, goal: Point, need: float
+    clear: np.ndarray,
+    spec: GridSpec,
+    start: Point,
+    goal: Point,
+    need: float,
+    *,
+    start_floor: float | None = None,
+    goal_floor: float | None = None,
 ) -> list[Point] | None:
     """A shortened path [m] from ``start`` to ``goal`` keeping cell clearance >= ``need`` [m]
-    (except the escape prefix and suffix described above), or None when there is none."""
+    (except the escape prefix and suffix described above), or None when there is none.
+
+    A start (goal) band keeps the clearance of the start's (goal's) cell; ``start_floor``
+    (``goal_floor``) [m], the point's own exact clearance where the caller knows it, lowers
+    that to the smaller of the two, so a point nearer than its cell centre can still leave.
+    """
     s_rc, g_rc = spec.cell(*start), spec.cell(*goal)
     if s_rc == g_rc:
         return [_pt(start), _pt(goal)]
     free = clear >= need
     label = np.where(free, FREE, 0).astype(np.uint8)
-    for rc, flag in ((s_rc, START_BAND), (g_rc, GOAL_BAND)):
+    for rc, flag, floor in ((s_rc, START_BAND, start_floor), (g_rc, GOAL_BAND, goal_floor)):
         if not free[rc]:
-            label[(~free) & (clear >= clear[rc] - 1e-9)] |= flag
+            level = float(clear[rc]) if floor is None else min(floor, float(clear[rc]))
+            label[(~free) & (clear >= level - 1e-9)] |= flag
     cells = _astar(label, clear, need, s_rc[0], s_rc[1], g_rc[0], g_rc[1])
     if len(cells) == 0:
         return None
