@@ -7,6 +7,8 @@ training and test scenarios' limit, so ``gym.make`` adds Gymnasium's ``TimeLimit
 
 from __future__ import annotations
 
+import gymnasium as gym
+
 ENV_ID = "twinnav/LidarNav-v0"
 MAX_EPISODE_STEPS = 500
 """Steps of 0.1 s before truncation: ``max_steps`` of the train and test scenarios."""
@@ -14,8 +16,6 @@ MAX_EPISODE_STEPS = 500
 
 def register_envs() -> None:
     """Register ``twinnav/LidarNav-v0`` with Gymnasium (idempotent)."""
-    import gymnasium as gym
-
     if ENV_ID not in gym.registry:
         gym.register(
             id=ENV_ID,

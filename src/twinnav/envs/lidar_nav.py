@@ -42,6 +42,7 @@ from gymnasium import spaces
 from twinnav.envs.config import NavConfig
 from twinnav.envs.core import NavCore
 from twinnav.sim.layout import Layout, sample_layout
+from twinnav.sim.render import Frame, draw
 from twinnav.sim.scenario import Scenario, load_scenario
 
 
@@ -123,7 +124,6 @@ class LidarNavEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from twinnav.sim.render import Frame, draw
 
         c = self.core
         static, boxes, moving = c.world.obstacles(0)

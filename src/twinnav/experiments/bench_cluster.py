@@ -12,7 +12,9 @@ from __future__ import annotations
 import statistics
 import time
 
-from twinnav.experiments.execution import PROBE_FN, PoolBackend, Task, run_tasks
+from twinnav.errors import UserError
+from twinnav.experiments.execution import PROBE_FN, PoolBackend, RayBackend, Task, run_tasks
+from twinnav.io import write_json
 
 
 def _round_trips(backend, n: int) -> list[float]:
@@ -59,11 +61,7 @@ def main(args) -> int:
         import ray
         from ray.cluster_utils import Cluster
     except ImportError:
-        from twinnav.errors import UserError
-
         raise UserError("bench cluster: needs Ray (pip install 'twinnav[ray]')") from None
-    from twinnav.experiments.execution import RayBackend
-    from twinnav.io import write_json
 
     n_trip = 10 if args.quick else 50
     n_miss = 2 if args.quick else 6

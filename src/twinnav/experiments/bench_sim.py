@@ -12,12 +12,16 @@ memory is that of one simulator alone) and is the median of three repeats.
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import os
 import platform
 import subprocess
 import sys
 import time
 
+from twinnav.errors import UserError
+from twinnav.io import write_json
 from twinnav.outputs import check_output_file
 
 BATCH_SIZES = (1, 16, 256)
@@ -152,18 +156,13 @@ def _cpu_name() -> str:
 
 
 def _cores() -> int:
-    import os
-
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
 def main(args) -> int:
     check_output_file(args.json, "--json")  # before the measurement, not after it
-    import importlib.util
 
     if importlib.util.find_spec("irsim") is None:  # importing it would print backend noise
-        from twinnav.errors import UserError
-
         raise UserError(
             "the simulator benchmark needs IR-SIM: pip install 'twinnav[bench]'"
         ) from None
@@ -173,7 +172,5 @@ def main(args) -> int:
         f"batched {results['batched_ratio']:.0f}x (target 100x)"
     )
     if args.json:
-        from twinnav.io import write_json
-
         write_json(args.json, results)
     return 0

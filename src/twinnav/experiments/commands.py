@@ -14,9 +14,11 @@ from pathlib import Path
 
 from twinnav.agent.checkpoint import save_policy
 from twinnav.agent.config import ConfigError, TD3Config
+from twinnav.agent.export import export_onnx
 from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
 from twinnav.agent.runfolder import resume_config
 from twinnav.agent.train import Trainer, TrainSettings
+from twinnav.dashboard import Dashboard, WebHuman, pace
 from twinnav.errors import UserError
 from twinnav.experiments.evaluate import run_episodes, summarize
 from twinnav.experiments.missions import (
@@ -265,8 +267,6 @@ def twin(args) -> int:
     load_profile(args.reality)
     pre = load_pretrained(args.model)
     if args.teleop == "web" and args.method == "hitl":
-        from twinnav.dashboard import WebHuman  # the dashboard extra
-
         human = WebHuman()
         args.dashboard = True  # the web operator needs the page
     else:
@@ -307,7 +307,6 @@ def _twin_watchers(args):
         say_stale_data(rt)
         if not args.dashboard:
             return None
-        from twinnav.dashboard import Dashboard, pace  # the dashboard extra
 
         if args.robot != "ros2":
             pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
@@ -323,8 +322,6 @@ def _twin_watchers(args):
 
 
 def export(args) -> int:
-    from twinnav.agent.export import export_onnx  # the onnx extra
-
     check_output_file(args.onnx, "--onnx")
     pre = load_pretrained(args.model)
     # a policy file loads as an actor-only wrapper: export its actor (a run folder: the agent)

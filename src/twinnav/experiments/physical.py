@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from twinnav.envs.config import NavConfig
 from twinnav.errors import UserError
 from twinnav.robots.frames import ArenaFrame
+from twinnav.robots.irsim_robot import IrsimRobot
 from twinnav.robots.simulated import SimulatedRobot
 from twinnav.sim.scenario import Scenario
 
@@ -49,8 +50,6 @@ def open_robot(
         robot = SimulatedRobot(scenario, reality, seed=seed, config=nav)
         yield PhysicalRobot(robot, getattr(robot, "goal", scenario.goal), realtime=False)
     elif kind == "irsim":
-        from twinnav.robots.irsim_robot import IrsimRobot  # the irsim extra
-
         robot = IrsimRobot(scenario, reality, seed=seed, config=nav)
         yield PhysicalRobot(robot, getattr(robot, "goal", scenario.goal), realtime=False)
     elif kind == "ros2":

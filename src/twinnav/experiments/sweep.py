@@ -28,13 +28,29 @@ import dataclasses
 import io
 import itertools
 import json
+import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from twinnav.agent.checkpoint import save_policy
+from twinnav.agent.config import ConfigError, TD3Config
+from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
+from twinnav.agent.train import Trainer, TrainSettings
 from twinnav.errors import ScenarioError, SourcedError
-from twinnav.experiments.execution import Task, make_backend, raise_failures, run_tasks
+from twinnav.experiments.evaluate import run_episodes, summarize
+from twinnav.experiments.execution import (
+    Task,
+    make_backend,
+    raise_failures,
+    run_tasks,
+    worker_cache,
+)
+from twinnav.experiments.missions import load_pretrained
 from twinnav.experiments.stats import mean_ci
+from twinnav.io import atomic_write, write_json, write_text
+from twinnav.sim.scenario import load_scenario
+from twinnav.yamlfiles import parse_yaml
 
 TASK = "twinnav.experiments.sweep:train_run_task"
 _TOP = {"name", "seeds", "recipe", "config", "grid", "train", "eval"}
@@ -78,8 +94,6 @@ def _fmt(v) -> str:
 
 def load_sweep(path: str | Path) -> Sweep:
     """Read and validate SWEEP.yaml; the first problem raises a one-line :class:`SweepError`."""
-    from twinnav.yamlfiles import parse_yaml
-
     src = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -137,8 +151,6 @@ def _mapping(src, key, v) -> dict:
 
 
 def _train(src, train: dict) -> dict:
-    from twinnav.agent.train import TrainSettings
-
     fields = {f.name: f for f in dataclasses.fields(TrainSettings)}
     defaults = TrainSettings()
     for k, v in train.items():
@@ -185,8 +197,6 @@ def _eval(src, ev: dict) -> dict:
 
 
 def _scenario(src, key, name) -> None:
-    from twinnav.sim.scenario import load_scenario
-
     if not isinstance(name, str):
         raise SweepError(src, key, f"expected a scenario name or path, got {name!r}")
     try:
@@ -196,11 +206,7 @@ def _scenario(src, key, name) -> None:
 
 
 def _td3_config(sw: Sweep, run: dict, src: str = "sweep"):
-    from twinnav.agent.config import ConfigError, TD3Config
-
     if sw.recipe == "shipped":
-        from twinnav.agent.recipe import shipped_td3_config
-
         base = shipped_td3_config().to_dict()
     else:
         base = TD3Config().to_dict()
@@ -211,12 +217,7 @@ def _td3_config(sw: Sweep, run: dict, src: str = "sweep"):
 
 
 def _train_settings(sw_recipe: str, train: dict, seed: int):
-    from twinnav.agent.train import TrainSettings
-
-    if sw_recipe == "shipped":
-        from twinnav.agent.recipe import SHIPPED_SETTINGS as base
-    else:
-        base = TrainSettings()
+    base = SHIPPED_SETTINGS if sw_recipe == "shipped" else TrainSettings()
     t = dict(train)
     if "eval_scenarios" in t:
         t["eval_scenarios"] = tuple(t["eval_scenarios"])
@@ -229,12 +230,6 @@ def _train_settings(sw_recipe: str, train: dict, seed: int):
 def train_run_task(inputs: dict, workdir: Path) -> dict:
     """Train one run into ``workdir/train`` (resuming a checkpoint there), save its policy,
     evaluate it on the sweep's scenarios into ``workdir/eval.json``; returns the numbers."""
-    from twinnav.agent.checkpoint import save_policy
-    from twinnav.agent.config import TD3Config
-    from twinnav.agent.train import Trainer
-    from twinnav.experiments.evaluate import run_episodes, summarize
-    from twinnav.io import write_json
-
     run_dir = workdir / "train"
     resumed = (run_dir / "latest").exists()
     cfg = TD3Config.from_dict(inputs["config"])
@@ -260,8 +255,6 @@ def train_run_task(inputs: dict, workdir: Path) -> dict:
 
 def _keep_latest_checkpoint(run_dir: Path) -> None:
     """Drop all checkpoints but the one ``latest`` names: the run folder travels back whole."""
-    import shutil
-
     latest = (run_dir / "latest").read_text().strip()
     for d in run_dir.glob("ckpt-*"):
         if d.is_dir() and d.name != latest:
@@ -271,10 +264,6 @@ def _keep_latest_checkpoint(run_dir: Path) -> None:
 def eval_task(inputs: dict, workdir: Path) -> dict:
     """An evaluation episode batch as a task: ``model`` (a policy file or run folder, or None for
     the shipped one) on ``scenarios`` x ``episodes`` from ``seed``; the summary of the batch."""
-    from twinnav.experiments.evaluate import run_episodes, summarize
-    from twinnav.experiments.execution import worker_cache
-    from twinnav.experiments.missions import load_pretrained
-
     pre = worker_cache(
         ("pretrained", inputs.get("model")), lambda: load_pretrained(inputs.get("model"))
     )
@@ -289,8 +278,6 @@ def eval_task(inputs: dict, workdir: Path) -> dict:
 
 def run_sweep(path, out, backend=None, max_retries: int = 2, log=print) -> dict:
     """Run every unfinished run of the sweep; write the summary (also on Ctrl-C, then re-raise)."""
-    from twinnav.io import write_json
-
     sw = load_sweep(path)
     out = Path(out)
     runs = sw.runs()
@@ -338,8 +325,6 @@ def run_sweep(path, out, backend=None, max_retries: int = 2, log=print) -> dict:
 
 def write_summary(sw: Sweep, out: Path, runs: list[dict], outcomes) -> dict:
     """summary.csv/json/md (and sweep.png) from every finished run's run.json."""
-    from twinnav.io import write_json, write_text
-
     failed = {o.key: o.record() for o in outcomes if o.status not in ("ok",)}
     rows = []
     for r in runs:
@@ -445,7 +430,6 @@ def _plot(out: Path, configs: list[dict], rows: list[dict]) -> str | None:
         import matplotlib.pyplot as plt
     except ImportError:
         return None
-    from twinnav.io import atomic_write
 
     fig, ax = plt.subplots(figsize=(max(4, 1.2 * len(configs) + 2), 3.5), dpi=100)
     for i, c in enumerate(configs):
