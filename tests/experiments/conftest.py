@@ -15,13 +15,3 @@ def tiny_model(tmp_path_factory):
     run = tmp_path_factory.mktemp("tiny-model")
     save_checkpoint(run, agent, cfg, {"nav": NavConfig().to_dict()})
     return run
-
-
-@pytest.fixture(scope="session")
-def shipped_model():
-    """The shipped model's folder; tests using it are marked ``shipped_model`` and skip without."""
-    from twinnav.experiments.pretrained import DEFAULT_MODEL
-
-    if not (DEFAULT_MODEL / "latest").exists():
-        pytest.skip(f"no shipped model at {DEFAULT_MODEL}")
-    return DEFAULT_MODEL

@@ -37,14 +37,8 @@ eval: {scenarios: [test-static], episodes: 2}
         ("seeds: [1, 2", "line", "invalid YAML"),
     ],
 )
-def test_a_bad_sweep_file_fails_with_one_line_naming_the_key(tmp_path, text, key, problem):
-    p = tmp_path / "bad.yaml"
-    p.write_text(text)
-    with pytest.raises(SweepError) as e:
-        load_sweep(p)
-    msg = str(e.value)
-    assert isinstance(e.value, SourcedError) and "\n" not in msg
-    assert str(p) in msg and key in msg and problem in msg
+def test_a_bad_sweep_file_fails_with_one_line_naming_the_key(file_error, text, key, problem):
+    assert isinstance(file_error(load_sweep, SweepError, text, key, problem), SourcedError)
 
 
 def test_the_cli_prints_a_bad_sweep_as_one_line(tmp_path, capsys):

@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("irsim")
 
 from twinnav.envs.config import NavConfig  # noqa: E402
-from twinnav.experiments.missions import DEFAULT_MODEL, Pretrained, run_mission  # noqa: E402
+from twinnav.experiments.missions import Pretrained, load_pretrained, run_mission  # noqa: E402
 from twinnav.robots.base import Robot  # noqa: E402
 from twinnav.robots.gap import RANGE_MIN  # noqa: E402
 from twinnav.robots.irsim_robot import IrsimRobot  # noqa: E402
@@ -257,14 +257,9 @@ def test_a_twin_mission_runs_on_irsim_with_a_stand_in_policy():
     assert report.trajectory[-1][0] > 5.0  # it drove towards the goal (x 17.5) through IR-SIM
 
 
-@pytest.mark.skipif(
-    not DEFAULT_MODEL.exists(),
-    reason=f"no trained model at {DEFAULT_MODEL} (it is being trained); the stand-in policy "
-    "test covers the IR-SIM plumbing",
-)
-def test_a_twin_mission_with_the_pretrained_model_on_irsim():
-    from twinnav.experiments.missions import load_pretrained
-
-    report = run_mission("test-static", "td3", load_pretrained(), reality="ideal", robot="irsim")
+def test_a_twin_mission_with_the_pretrained_model_on_irsim(shipped_model):
+    """Skips without the shipped model; the stand-in policy test covers the IR-SIM plumbing."""
+    pre = load_pretrained(shipped_model)
+    report = run_mission("test-static", "td3", pre, reality="ideal", robot="irsim")
     assert report.outcome in OUTCOMES and report.steps > 0
     assert report.scenario == "test-static" and report.reality == "ideal"

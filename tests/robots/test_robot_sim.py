@@ -456,12 +456,10 @@ def test_twin_mission_across_processes_reaches_the_goal(dds_uri):
     assert 30 < result.steps < 150  # 3.4 m and a turn, paced by the wall clock
 
 
-def test_pretrained_td3_mission_across_processes(dds_uri):
-    from twinnav.experiments.missions import DEFAULT_MODEL, load_pretrained
+def test_pretrained_td3_mission_across_processes(dds_uri, shipped_model):
+    from twinnav.experiments.missions import load_pretrained
 
-    if not DEFAULT_MODEL.exists():
-        pytest.skip(f"no pre-trained model at {DEFAULT_MODEL} (train it, then this test runs)")
-    pre = load_pretrained()
+    pre = load_pretrained(shipped_model)
     start, result, final = run_twin_mission(dds_uri, "/t_robot_sim_td3", pre.agent, pre.nav)
     gx, gy = start["goal"]
     x0, y0, _ = start["start_pose"]

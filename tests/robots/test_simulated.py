@@ -415,20 +415,14 @@ def test_a_partial_file_overrides_its_base(tmp_path):
         ("dropout_prob: 1.5\n", "dropout_prob", "probability in [0, 1]"),
         ("spurious_prob: -0.2\n", "spurious_prob", "must not be negative"),
         ("linear_slip: 1.0\n", "linear_slip", "fraction in [0, 1)"),
-        ("scan_rate: 0\n", "scan_rate", "must be positive"),
+        ("scan_rate: 0\n", "scan_rate", "must be at least 0.1 Hz"),
         ("range_noise: .inf\n", "range_noise", "must be finite"),
         ("dropout_prob: 0.6\nspurious_prob: 0.6\n", "spurious_prob", "must not exceed 1"),
         ("base: nice\n", "base", "expected one of"),
     ],
 )
-def test_a_bad_file_names_file_key_and_problem(tmp_path, text, key, problem):
-    f = tmp_path / "bad.yaml"
-    f.write_text(text)
-    with pytest.raises(RealityError) as err:
-        load_profile(f)
-    msg = str(err.value)
-    assert str(f) in msg and key in msg and problem in msg, msg
-    assert isinstance(err.value, ValueError)
+def test_a_bad_file_names_file_key_and_problem(file_error, text, key, problem):
+    assert isinstance(file_error(load_profile, RealityError, text, key, problem), ValueError)
 
 
 def test_missing_files_and_names_and_python_values_are_errors(tmp_path):

@@ -122,7 +122,7 @@ def test_raw_observation_treats_nan_and_inf_as_no_return():
 # -- with the shipped model --------------------------------------------------------------------
 
 
-def test_twin_mission_end_to_end_on_the_ideal_profile_reaches_the_goal():
+def test_twin_mission_end_to_end_on_the_ideal_profile_reaches_the_goal(shipped_model):
     from twinnav.experiments.missions import load_pretrained, run_mission
 
     pre = load_pretrained()
@@ -131,7 +131,7 @@ def test_twin_mission_end_to_end_on_the_ideal_profile_reaches_the_goal():
     assert rep.min_clearance_m >= 0.7
 
 
-def test_retraining_resolves_a_small_crafted_trap_within_budget():
+def test_retraining_resolves_a_small_crafted_trap_within_budget(shipped_model):
     import copy
 
     from twinnav.envs.core import NavCore
@@ -217,7 +217,7 @@ def test_human_assisted_retraining_uses_the_demonstrations_three_ways():
     assert agent.bc_decay_updates == settings.demo_bc_updates
 
 
-def test_the_twin_localises_against_the_walls_and_the_baseline_drifts():
+def test_the_twin_localises_against_the_walls_and_the_baseline_drifts(shipped_model):
     """Same mission, default reality: the pose driven on, against the simulator's truth."""
     from twinnav.experiments.missions import load_pretrained, run_mission
 
