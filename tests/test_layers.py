@@ -64,6 +64,11 @@ LOCAL_IMPORTS_KEPT: dict[str, tuple[frozenset[str], str]] = {
         frozenset({"twinnav.human.terminal"}),
         "termios is POSIX only: scripted and web operators build where no terminal exists",
     ),
+    "twinnav/robots/robot_sim.py": (
+        frozenset({"twinnav.robots.simulated"}),
+        "the CLI's parser reads robot_sim's options: the simulator (numba) loads only when"
+        " robot-sim runs, not at every command's start (`twinnav --help` included)",
+    ),
     "twinnav/experiments/bench_sim.py": (
         frozenset(
             {

@@ -49,12 +49,12 @@ from typing import TYPE_CHECKING, TextIO
 from twinnav.errors import TwinnavError
 from twinnav.robots.frames import relative
 from twinnav.robots.ros2.setup import add_ros2_arguments, ros2_setup
-from twinnav.robots.simulated import SimulatedRobot
 
 if TYPE_CHECKING:  # cyclonedds is an optional extra: imported only where it is used
     from twinnav.envs.config import NavConfig
     from twinnav.robots.base import Odometry, Scan
     from twinnav.robots.ros2.config import Ros2Config
+    from twinnav.robots.simulated import SimulatedRobot
 
 # [Hz] loop turns: a command takes effect, and the watchdog fires, at most 20 ms late
 DEFAULT_RATE_HZ = 50.0
@@ -281,6 +281,7 @@ def run_robot_sim(
     status. ``CYCLONEDDS_URI`` must be set (if at all) before this is called.
     """
     from twinnav.robots.ros2.config import Ros2Config
+    from twinnav.robots.simulated import SimulatedRobot
 
     config = config or Ros2Config.from_env()
     stream = out or sys.stdout
