@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import ast
 import functools
+import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -314,3 +316,29 @@ def test_an_extra_is_found_through_the_modules_that_import_it():
     assert _optional("twinnav.robots.ros2.config")  # imports cyclonedds at its top
     assert _optional("twinnav.runlog")  # its writer imports mcap
     assert not _optional("twinnav.sim.world")
+
+
+def _heavy_after(*argv: str) -> list[str]:
+    """Which of torch and numba a fresh ``twinnav ARGV`` process has imported when it ends."""
+    code = (
+        "import sys\n"
+        "from twinnav.cli import main\n"
+        "try:\n"
+        "    main(sys.argv[1:])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "print('HEAVY', *[m for m in ('torch', 'numba') if m in sys.modules])\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=240
+    ).stdout
+    lines = [line.split()[1:] for line in out.splitlines() if line.startswith("HEAVY")]
+    assert lines, f"twinnav {' '.join(argv)} printed no HEAVY line:\n{out[-2000:]}"
+    return lines[-1]
+
+
+def test_the_cli_starts_without_torch_and_its_help_without_numba():
+    """Imports moved to the top must not make every start heavy (the parser reads the options
+    of every command): ``--help`` loads neither, ``scenarios`` (it builds each world) no torch."""
+    assert _heavy_after("--help") == []
+    assert "torch" not in _heavy_after("scenarios")
