@@ -4,10 +4,24 @@ oriented box (one face, or an L of two perpendicular faces), all clusters in one
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from twinnav.twin.perception.config import CORNER_OFFSETS, SINGULAR, TINY, Fits, PerceptionConfig
+
+
+class Centred(NamedTuple):
+    """Clusters relative to their centroids: the returns ``u, v`` [m] (of cluster ``lab``, each
+    cluster a contiguous run from ``starts``, ``n`` returns) and the robot ``ru, rv`` [m]."""
+
+    u: np.ndarray
+    v: np.ndarray
+    lab: np.ndarray
+    starts: np.ndarray
+    n: np.ndarray
+    ru: np.ndarray
+    rv: np.ndarray
 
 
 class Fitter:
@@ -33,12 +47,9 @@ class Fitter:
         my = np.add.reduceat(y, starts) / n
         u = x - mx[lab]
         v = y - my[lab]
-        ru = robot[0] - mx
-        rv = robot[1] - my
-        cu, cv, radius, circle_sse, circle_ok = self._fit_circles(u, v, lab, starts, n, ru, rv)
-        bu, bv, length, width, yaw, faces, box_sse, box_dof = self._fit_boxes(
-            u, v, lab, starts, n, ru, rv
-        )
+        cl = Centred(u, v, lab, starts, n, robot[0] - mx, robot[1] - my)
+        cu, cv, radius, circle_sse, circle_ok = self._fit_circles(cl)
+        bu, bv, length, width, yaw, faces, box_sse, box_dof = self._fit_boxes(cl)
         return Fits(
             circle_ok=circle_ok,
             cx=cu + mx,
@@ -57,14 +68,7 @@ class Fitter:
         )
 
     def _fit_circles(
-        self,
-        u: np.ndarray,
-        v: np.ndarray,
-        lab: np.ndarray,
-        starts: np.ndarray,
-        n: np.ndarray,
-        ru: np.ndarray,
-        rv: np.ndarray,
+        self, cl: Centred
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Kasa fit on centred points, then Gauss-Newton on the geometric error.
 
@@ -78,6 +82,7 @@ class Fitter:
         front of the arc means a concave shape.
         """
         c = self.config
+        u, v, lab, starts, n, ru, rv = cl
         buf = np.empty((9, u.size))
         d, dd, eu, ev, euu, euv, evv, eud, evd = buf  # row views, reused below
 
@@ -138,16 +143,7 @@ class Fitter:
         )
         return cu, cv, radius, np.where(ok, sse, np.inf), ok
 
-    def _fit_boxes(
-        self,
-        u: np.ndarray,
-        v: np.ndarray,
-        lab: np.ndarray,
-        starts: np.ndarray,
-        n: np.ndarray,
-        ru: np.ndarray,
-        rv: np.ndarray,
-    ) -> tuple[np.ndarray, ...]:
+    def _fit_boxes(self, cl: Centred) -> tuple[np.ndarray, ...]:
         """Oriented box per cluster from its visible faces (one face, or an L of two).
 
         Seen from one point, a box shows one face or two perpendicular faces meeting at the
@@ -162,6 +158,7 @@ class Fitter:
         half a beam spacing (:func:`_extend_face_ends`) and any axis thinner than
         ``min_thickness`` grown to it away from the robot.
         """
+        u, v, lab, starts, n, ru, rv = cl
         size = u.size
         ends = np.empty_like(starts)
         ends[:-1] = starts[1:] - 1
