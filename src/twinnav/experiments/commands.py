@@ -14,9 +14,11 @@ from pathlib import Path
 
 from twinnav.agent.checkpoint import save_policy
 from twinnav.agent.config import ConfigError, TD3Config
+from twinnav.agent.export import export_onnx
 from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
 from twinnav.agent.runfolder import resume_config
 from twinnav.agent.train import Trainer, TrainSettings
+from twinnav.dashboard import Dashboard, WebHuman, pace
 from twinnav.errors import UserError
 from twinnav.experiments.evaluate import run_episodes, summarize
 from twinnav.experiments.missions import (
@@ -283,8 +285,6 @@ def twin(args) -> int:
 def _operator(args, sc):
     """The twin's operator; ``ros2`` is made by the ROS 2 session (``Ros2Session``)."""
     if args.operator == "web" and args.method == "hitl":
-        from twinnav.dashboard import WebHuman  # the dashboard extra
-
         args.dashboard = True  # the web operator needs the page
         return WebHuman()
     if args.operator == "ros2":
@@ -333,13 +333,9 @@ def _twin_watchers(args, ros=None):
         if live is not None:
             live.attach(rt)
         if args.robot != "ros2" and (live is not None or args.dashboard):
-            from twinnav.dashboard import pace  # the dashboard extra
-
             pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
         if not args.dashboard:
             return None
-        from twinnav.dashboard import Dashboard
-
         dash = Dashboard(rt, host=args.host, port=args.port, token=getattr(args, "token", None),
                          require_token=not getattr(args, "no_token", False))  # fmt: skip
         dash.start()
@@ -352,8 +348,6 @@ def _twin_watchers(args, ros=None):
 
 
 def export(args) -> int:
-    from twinnav.agent.export import export_onnx  # the onnx extra
-
     check_output_file(args.onnx, "--onnx")
     pre = load_pretrained(args.model)
     # a policy file loads as an actor-only wrapper: export its actor (a run folder: the agent)
