@@ -23,7 +23,6 @@ from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from ros2_wire import TIMEOUT, Child, room_cells, wait_for, write_map  # noqa: E402
 
-from twinnav.experiments.missions import DEFAULT_MODEL  # noqa: E402
 from twinnav.robots.ros2 import messages as m  # noqa: E402
 from twinnav.robots.ros2 import stack_messages as sm  # noqa: E402
 from twinnav.robots.ros2.config import (  # noqa: E402
@@ -50,8 +49,9 @@ def _grid_msg(cells) -> sm.OccupancyGrid:
                             data=[int(v) for v in cells.ravel()])  # fmt: skip
 
 
-@pytest.mark.skipif(not DEFAULT_MODEL.exists(), reason="no shipped model")
-def test_the_twin_takes_map_and_goal_from_ros_and_drives_to_the_goal(dds_uri, tmp_path):
+def test_the_twin_takes_map_and_goal_from_ros_and_drives_to_the_goal(
+    shipped_model, dds_uri, tmp_path
+):
     cells = room_cells(60, 40)
     room = write_map(tmp_path, cells, RES, ORIGIN)
     dds = ["--domain-id", str(DOMAIN), "--namespace", NS]

@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING, TextIO
 from twinnav.errors import TwinnavError
 from twinnav.robots.frames import relative
 from twinnav.robots.ros2.setup import add_ros2_arguments, ros2_setup
+from twinnav.sim.rosmap import load_map, world_from_map
 
 if TYPE_CHECKING:  # cyclonedds is an optional extra: imported only where it is used
     from twinnav.envs.config import NavConfig
@@ -431,8 +432,6 @@ def run_from_args(args: argparse.Namespace) -> int:
             raise ValueError(f"--rate must be positive, got {args.rate}")
         scenario = args.scenario
         if getattr(args, "map", None):
-            from twinnav.sim.rosmap import load_map, world_from_map
-
             start = tuple(float(v) for v in args.start.split(","))
             if len(start) != 3:
                 raise ValueError(f"--start {args.start!r}: expected X,Y,YAW")
