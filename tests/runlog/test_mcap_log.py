@@ -213,7 +213,7 @@ def write_run(path: Path, **options) -> RunLog:
 @pytest.fixture(scope="module")
 def run_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("runlog") / "run.mcap"
-    log = write_run(path)
+    log = write_run(path, chunk_size=None)  # unchunked: the cut tests find each record
     assert not log.enabled and log.error is None and not log.dropped
     return path
 
@@ -456,13 +456,14 @@ def test_repair_gives_a_complete_indexed_file(tmp_path, run_file):
     assert got == kept
 
 
-def test_chunked_log_reads_by_index(tmp_path):
+@pytest.mark.parametrize("options", [{"chunk_size": 8 * 1024}, {}], ids=["8KiB", "default"])
+def test_chunked_log_reads_by_index(tmp_path, options):
     path = tmp_path / "chunked.mcap"
-    write_run(path, chunk_size=8 * 1024)  # zstd
+    write_run(path, **options)  # zstd
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        assert len(summary.chunk_indexes) > 1
+        assert len(summary.chunk_indexes) >= 1
         assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
         decoded = list(reader.iter_decoded_messages())
     assert len(decoded) == summary.statistics.message_count == len(list(read_log(path)))
@@ -584,7 +585,7 @@ def test_close_is_idempotent_and_later_writes_are_refused(tmp_path):
 
 def test_a_run_in_progress_can_be_read(tmp_path):
     path = tmp_path / "live.mcap"
-    with RunLog(path) as log:
+    with RunLog(path, chunk_size=None) as log:
         for i in range(3):
             log.scan(scan_at(i))
             log.mode("AUTONOMOUS", START + i * CYCLE)

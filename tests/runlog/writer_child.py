@@ -41,7 +41,7 @@ def cycle(log: RunLog, i: int) -> None:
 def main() -> None:
     path, kind = sys.argv[1], sys.argv[2]
     if kind == "loop":
-        with RunLog(path) as log:
+        with RunLog(path, chunk_size=None) as log:  # unchunked: every cycle in the file at once
             i = 0
             while True:
                 cycle(log, i)
@@ -51,7 +51,7 @@ def main() -> None:
         limit = int(sys.argv[3])
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # fail the write instead of killing us
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
-        with RunLog(path) as log:
+        with RunLog(path, chunk_size=None) as log:
             for i in range(200):
                 cycle(log, i)
         errno = getattr(log.error, "errno", None)

@@ -3,10 +3,12 @@
 The structs reuse ``twinnav.robots.ros2.messages`` (Header, Pose, LaserScan, Odometry, ...) and add
 the visualisation and bookkeeping types: ``std_msgs/String``, ``std_msgs/ColorRGBA``,
 ``geometry_msgs/PoseStamped``/``TransformStamped``, ``nav_msgs/Path``, ``tf2_msgs/TFMessage`` and
-``visualization_msgs/Marker``/``MarkerArray``. Field order follows the ``.msg`` files of ROS 2
-Humble and Jazzy (the same fields; the schema texts are Jazzy's, whose Marker has one more
-constant, ARROW_STRIP), so ``IdlStruct.serialize()`` gives the CDR bytes a
-ROS 2 node or rosbag2 would write (4-byte encapsulation header, then little-endian XCDR1).
+``visualization_msgs/Marker``/``MarkerArray``, ``nav_msgs/OccupancyGrid``, and twinnav's own
+``twinnav_msgs/RetrainingStatus`` (retraining progress; its ``.msg`` text travels in the file, so
+Foxglove decodes and plots it without any package installed). Field order follows the ``.msg``
+files of ROS 2 Humble and Jazzy (the same fields; the schema texts are Jazzy's, whose Marker has
+one more constant, ARROW_STRIP), so ``IdlStruct.serialize()`` gives the CDR bytes a ROS 2 node or
+rosbag2 would write (4-byte encapsulation header, then little-endian XCDR1).
 
 An MCAP ``ros2msg`` schema is the type's own ``.msg`` text followed by every type it depends on,
 each after a line of 80 ``=`` and a ``MSG: pkg/Type`` line (the layout rosbag2's MCAP plugin
@@ -118,8 +120,11 @@ class MeshFile(IdlStruct, typename="visualization_msgs::msg::dds_::MeshFile_"):
 
 
 # visualization_msgs/Marker type and action constants (the .msg file's).
+MARKER_ARROW = 0
 MARKER_CUBE = 1
 MARKER_CYLINDER = 3
+MARKER_LINE_STRIP = 4
+MARKER_TEXT = 9  # TEXT_VIEW_FACING
 MARKER_ADD = 0
 MARKER_DELETEALL = 3
 
@@ -160,6 +165,41 @@ class MarkerArray(IdlStruct, typename="visualization_msgs::msg::dds_::MarkerArra
     markers: t.sequence[Marker] = field(default_factory=list)
 
 
+@dataclass
+class MapMetaData(IdlStruct, typename="nav_msgs::msg::dds_::MapMetaData_"):
+    """``nav_msgs/MapMetaData``: a grid's cell size [m], size [cells] and lower-left cell's pose."""
+
+    map_load_time: ros.Time = field(default_factory=ros.Time)
+    resolution: t.float32 = 0.0  # [m/cell]
+    width: t.uint32 = 0  # [cells] along x
+    height: t.uint32 = 0  # [cells] along y
+    origin: Pose = field(default_factory=Pose)  # cell (0, 0)'s corner in header.frame_id
+
+
+@dataclass
+class OccupancyGrid(IdlStruct, typename="nav_msgs::msg::dds_::OccupancyGrid_"):
+    """``nav_msgs/OccupancyGrid``: row-major cells from ``info.origin``, 0..100 or -1 unknown."""
+
+    header: Header = field(default_factory=Header)
+    info: MapMetaData = field(default_factory=MapMetaData)
+    data: t.sequence[t.int8] = field(default_factory=list)
+
+
+@dataclass
+class RetrainingStatus(IdlStruct, typename="twinnav_msgs::msg::dds_::RetrainingStatus_"):
+    """``twinnav_msgs/RetrainingStatus``: a retraining's progress, sent at each episode's end."""
+
+    header: Header = field(default_factory=Header)
+    driver: str = ""  # who drives world 0: "agent" or "human"
+    episodes: t.uint32 = 0  # episodes finished so far
+    successes: t.uint32 = 0  # of which reached the goal
+    updates: t.uint64 = 0  # network updates so far
+    budget_used: t.float64 = 0.0  # share of the experience budget spent, 0..1
+    seconds: t.float64 = 0.0  # [s] wall time since the retraining began
+    last_outcome: str = ""  # the last episode's end: success, collision, timeout
+    last_return: t.float64 = 0.0  # the last episode's return
+
+
 # ROS 2 type name ("pkg/msg/Name") of every struct a run log writes or nests.
 ROS_TYPE_NAMES: dict[type[IdlStruct], str] = {
     **ros.ROS_TYPE_NAMES,
@@ -176,6 +216,9 @@ ROS_TYPE_NAMES: dict[type[IdlStruct], str] = {
     MeshFile: "visualization_msgs/msg/MeshFile",
     Marker: "visualization_msgs/msg/Marker",
     MarkerArray: "visualization_msgs/msg/MarkerArray",
+    MapMetaData: "nav_msgs/msg/MapMetaData",
+    OccupancyGrid: "nav_msgs/msg/OccupancyGrid",
+    RetrainingStatus: "twinnav_msgs/msg/RetrainingStatus",
 }
 
 
@@ -332,6 +375,29 @@ bool mesh_use_embedded_materials
 """,
     "visualization_msgs/msg/MarkerArray": """
 visualization_msgs/Marker[] markers
+""",
+    "nav_msgs/msg/MapMetaData": """
+builtin_interfaces/Time map_load_time
+float32 resolution
+uint32 width
+uint32 height
+geometry_msgs/Pose origin
+""",
+    "nav_msgs/msg/OccupancyGrid": """
+std_msgs/Header header
+nav_msgs/MapMetaData info
+int8[] data
+""",
+    "twinnav_msgs/msg/RetrainingStatus": """
+std_msgs/Header header
+string driver
+uint32 episodes
+uint32 successes
+uint64 updates
+float64 budget_used
+float64 seconds
+string last_outcome
+float64 last_return
 """,
 }
 
