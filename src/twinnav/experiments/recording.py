@@ -1,9 +1,17 @@
-"""What a mission leaves behind: an animated GIF of the twin and an MCAP log, cycle by cycle."""
+"""What a mission leaves behind: an animated GIF of the twin and an MCAP log, cycle by cycle.
+
+The GIF is drawn in ``MissionRecorder.on_cycle``; the log is written by ``MissionLog``
+(``twinnav.experiments.mission_log``), which also hooks into the runtime's mode changes,
+retraining progress and the human's commands, so a retraining is in the log as it happens.
+"""
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
+from typing import Any
 
+from twinnav.experiments.mission_log import MissionLog
 from twinnav.sim.render import Frame, draw, save_gif
 from twinnav.sim.scenario import Scenario
 from twinnav.twin.modes import Mode
@@ -20,7 +28,13 @@ log = logging.getLogger(__name__)
 
 
 class MissionRecorder:
-    """Pass ``on_cycle`` to the runtime; ``close()`` writes the GIF and closes the log."""
+    """Pass ``on_cycle`` to the runtime; ``close()`` writes the GIF and closes the log.
+
+    ``log`` (a path) opens a ``RunLog`` this recorder owns and closes; ``runlog`` shares one
+    (several missions in one file, closed by its owner): either way a new mission starts on the
+    log's timeline now. ``grid`` and ``plan`` (callables of the runtime) give a remembered map
+    and a plan to log when they return one (see ``MissionLog``).
+    """
 
     def __init__(
         self,
@@ -29,6 +43,8 @@ class MissionRecorder:
         log: str | None = None,
         every: int = 1,
         runlog=None,
+        grid: Callable[[Any], Any] | None = None,
+        plan: Callable[[Any], Any] | None = None,
     ):
         self.sc = scenario
         self.gif = gif
@@ -37,7 +53,6 @@ class MissionRecorder:
         self.trail: list[tuple[float, float]] = []
         self.n = 0
         self._retrainings = 0
-        self._transitions = 0
         self.runlog = runlog  # shared: closed by its owner
         self._owns_log = False
         if log:
@@ -45,12 +60,21 @@ class MissionRecorder:
             from twinnav.runlog import RunLog
 
             self.runlog = RunLog(log)
+        self.mission_log = None
+        if self.runlog is not None:
+            self.mission_log = MissionLog(self.runlog, scenario.name, grid=grid, plan=plan)
+
+    def attach(self, rt) -> None:
+        """Let the log follow ``rt`` before its first cycle (call it from ``on_runtime``), so a
+        retraining in the very first cycle is logged as it happens too."""
+        if self.mission_log is not None:
+            self.mission_log.attach(rt)
 
     def on_cycle(self, rt, verdict) -> None:
         self.n += 1
         odom = rt.last_odom
-        if self.runlog is not None:
-            self._log(rt, verdict)
+        if self.mission_log is not None:
+            self.mission_log.on_cycle(rt, verdict)
         if not self.gif or odom is None:
             return
         if len(rt.retrainings) > self._retrainings:
@@ -103,34 +127,10 @@ class MissionRecorder:
         )
         return draw(f, scale=24)
 
-    def _log(self, rt, verdict) -> None:
-        rl = self.runlog
-        t = rt.robot.now()
-        if rt.last_scan is not None:
-            rl.scan(rt.last_scan)
-        if rt.last_odom is not None:
-            rl.odometry(rt.last_odom)
-        rl.command(rt.command[0], rt.command[1], t)
-        if rt.s.method != "td3":
-            static, boxes, moving = rt.twin.obstacles()
-            xy = (rt.last_odom.x, rt.last_odom.y) if rt.last_odom else None
-            rl.obstacles(static + boxes + moving, t, robot_xy=xy)
-        rl.mode(str(rt.modes.mode), t)
-        for tr in rt.modes.log[self._transitions :]:
-            rl.event(
-                {
-                    "time_s": tr.time,
-                    "from": str(tr.source),
-                    "to": str(tr.target),
-                    "reason": tr.reason,
-                },
-                t,
-            )
-        self._transitions = len(rt.modes.log)
-        if verdict is not None and verdict.path:
-            rl.path(verdict.path, t)
-
     def close(self) -> None:
+        """Write the GIF and close the log this recorder opened (idempotent for the log)."""
+        if self.mission_log is not None:
+            self.mission_log.detach()
         if self.runlog is not None and self._owns_log:
             self.runlog.close()
         if self.gif and self.frames:
