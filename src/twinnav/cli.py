@@ -93,6 +93,33 @@ def cmd_export(args) -> int:
     return export(args)
 
 
+def cmd_log(args) -> int:
+    """``twinnav log info FILE`` / ``twinnav log repair FILE [--out F] [--force]``."""
+    from twinnav.runlog import info
+
+    if args.action == "info":
+        print(info.format_description(info.describe(args.file)))
+        return 0
+    target, copied = info.repair_file(args.file, args.out, force=args.force)
+    print(f"wrote {target}: {copied} messages, with summary and footer")
+    return 0
+
+
+def add_log_parser(sub) -> None:
+    """The ``log`` command's parser (docs/FOXGLOVE.md)."""
+    s = sub.add_parser(
+        "log",
+        help="inspect an MCAP run log, or repair one cut short by a kill",
+        description="info: size, completeness, time range and topics. repair: write what is "
+        "readable as a new complete file with summary and footer (default FILE.repaired.mcap).",
+    )
+    s.add_argument("action", choices=["info", "repair"])
+    s.add_argument("file", help="an MCAP run log")
+    s.add_argument("-o", "--out", default=None, help="repair: the output file")
+    s.add_argument("--force", action="store_true", help="repair: overwrite the output file")
+    s.set_defaults(func=cmd_log)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="twinnav",
@@ -290,6 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", help="also write the figures to this JSON file")
     s.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     s.set_defaults(func=cmd_bench)
+    add_log_parser(sub)
     return p
 
 
@@ -308,9 +336,25 @@ def main(argv: list[str] | None = None) -> int:
     return run_guarded(args.func, args)
 
 
+def _stop_on_signals() -> None:
+    """SIGTERM and SIGHUP raise KeyboardInterrupt in the main thread, as Ctrl-C does, so every
+    ``finally`` runs (the run log's summary and footer among them)."""
+    import signal
+    import threading
+
+    def stop(signum, _frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    if threading.current_thread() is threading.main_thread():
+        for name in ("SIGTERM", "SIGHUP"):
+            if hasattr(signal, name):
+                signal.signal(getattr(signal, name), stop)
+
+
 def run_guarded(func: Callable, args) -> int:
     """Run a command; user errors become one line on stderr and exit code 2."""
     try:
+        _stop_on_signals()
         return int(func(args) or 0)
     except TwinnavError as e:
         print(f"twinnav: error: {e}", file=sys.stderr)

@@ -3,6 +3,10 @@
 ``python writer_child.py PATH loop``: logs cycles forever, printing the cycle index after each
 cycle's messages are all in the file (every RunLog write is flushed to the OS), until killed.
 
+``python writer_child.py PATH chunked``: the default (chunked, zstd) log, cycles forever; after
+every 10th cycle it closes the chunk (``flush``) and prints that cycle's index: every cycle up
+to it is then in the file.
+
 ``python writer_child.py PATH fsize LIMIT``: caps this process's file size at LIMIT bytes (the
 kernel then fails writes with EFBIG, as a full disk fails them with ENOSPC), logs 200 cycles and
 prints one JSON line: whether the log is still enabled, the error's errno, the counts.
@@ -46,6 +50,15 @@ def main() -> None:
             while True:
                 cycle(log, i)
                 print(i, flush=True)
+                i += 1
+    elif kind == "chunked":
+        with RunLog(path) as log:
+            i = 0
+            while True:
+                cycle(log, i)
+                if i % 10 == 9:
+                    log.flush()
+                    print(i, flush=True)
                 i += 1
     elif kind == "fsize":
         limit = int(sys.argv[3])

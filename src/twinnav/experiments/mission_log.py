@@ -6,7 +6,8 @@ the runtime:
 
 - the mode machine's transitions: ``/twin/mode`` and ``/twin/events`` as each change happens,
   RETRAINING and HUMAN included (nothing else is logged while a retraining runs), DONE too;
-- ``on_retrain_status`` (chained, the previous hook still called): ``/twin/retraining``;
+- ``on_retrain_status`` (chained, the previous hook still called): ``/twin/retraining`` at each
+  episode's end, and the runtime's record of the retraining when it ends;
 - the human's ``command``: each command given is logged on ``/twin/teleop``, and the
   operator's plan (a ``path`` attribute, if it has one) on ``/twin/path``.
 
@@ -65,6 +66,7 @@ class MissionLog:
         self._grid_seen: tuple[int, int] | None = None
         self._grid_at = -math.inf
         self._events = 0
+        self._retrainings = 0  # finished retrainings logged
         self._plan_last: list | None = None
         self._undo: list[Callable[[], None]] = []
         self.runlog.start_mission()  # the eval command logs the mission's name at time 0
@@ -119,9 +121,8 @@ class MissionLog:
         self.runlog.event({"event": "mission start", "mission": self.name, "wall_start": wall}, 0)
         for transition in rt.modes.log:  # any before the first cycle, at their own times
             self._log_transition(transition, float(transition.time))
-        for record in getattr(rt, "retrainings", []):
-            done = float(record.get("time_s", 0.0)) + float(record.get("seconds", 0.0))
-            self.runlog.retraining({**record, "last_outcome": record.get("result", "")}, done)
+        self._retrainings = 0
+        self._log_retrainings(rt)
         rt.modes.subscribe(self._on_transition)  # no unsubscribe: detach() mutes it
         previous = rt.on_retrain_status
 
@@ -171,6 +172,15 @@ class MissionLog:
 
         self._undo.append(untap)
 
+    def finish(self) -> None:
+        """Say in the log that the mission stopped before DONE (Ctrl-C, SIGTERM, an error), if
+        it did; then ``detach``."""
+        rt = self._rt
+        if rt is not None and rt.modes.mode != Mode.DONE:
+            t = self.now(rt)
+            self.runlog.event({"event": "stopped", "mode": str(rt.modes.mode), "time_s": t}, t)
+        self.detach()
+
     def detach(self) -> None:
         """Stop following the runtime (restores its hooks and the human); idempotent."""
         self._rt = None
@@ -188,9 +198,19 @@ class MissionLog:
         t = max(float(tr.time), self.now(rt))
         if tr.target not in RETRAINING_MODES:
             self._retrain_start = None
+            self._log_retrainings(rt)  # the result of the one that just ended
         self._log_transition(tr, t)
         if tr.target == Mode.DONE:
             self.detach()
+
+    def _log_retrainings(self, rt) -> None:
+        """Each finished retraining's result (the runtime's record) not logged yet, on
+        ``/twin/retraining`` at its end (halt time + its seconds)."""
+        records = getattr(rt, "retrainings", [])
+        for record in records[self._retrainings :]:
+            done = float(record.get("time_s", 0.0)) + float(record.get("seconds", 0.0))
+            self.runlog.retraining({**record, "last_outcome": record.get("result", "")}, done)
+        self._retrainings = len(records)
 
     def _log_transition(self, tr: Transition, t: float) -> None:
         event = {"time_s": tr.time, "from": str(tr.source), "to": str(tr.target)}

@@ -130,7 +130,7 @@ class MissionRecorder:
     def close(self) -> None:
         """Write the GIF and close the log this recorder opened (idempotent for the log)."""
         if self.mission_log is not None:
-            self.mission_log.detach()
+            self.mission_log.finish()
         if self.runlog is not None and self._owns_log:
             self.runlog.close()
         if self.gif and self.frames:

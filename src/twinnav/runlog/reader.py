@@ -3,7 +3,8 @@
 ``read_raw`` yields the MCAP (schema, channel, message) records in file order, stopping before
 the first incomplete record (``complete_length`` walks the record framing to find it);
 ``read_log`` decodes them from the file's own ``ros2msg`` schemas; ``repair_log`` rewrites a cut
-file as a complete, chunked, indexed one (like ``mcap recover``).
+file as a complete, chunked, indexed one (like ``mcap recover``). ``info`` builds the
+``twinnav log info|repair`` commands on these.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from mcap.well_known import Profile
 from mcap.writer import CompressionType, Writer
 
 from twinnav import __version__
+from twinnav.io import atomic_write
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"  # starts and ends every MCAP file
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length of the record's body [bytes]
@@ -132,10 +134,11 @@ def repair_log(
 
     For a killed run's log: the result has a summary and footer, so ``make_reader`` and
     Foxglove read it by index (and past Foxglove's 1 GB limit for unindexed files). Returns the
-    number of messages copied.
+    number of messages copied. ``target`` is written atomically (a temp file renamed over it),
+    so it may be ``source`` itself.
     """
     copied = 0
-    with open(target, "wb") as out:
+    with atomic_write(target, "wb") as out:
         writer = Writer(out, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         writer.start(profile=Profile.ROS2, library=f"twinnav {__version__} (repaired)")
         schema_ids: dict[int, int] = {}
