@@ -14,9 +14,9 @@ the runtime:
 While a retraining runs the mission clock stands still (the runtime adds the retraining's wall
 time when it ends), so messages then are stamped with the clock at the halt plus the wall time
 since. Each cycle logs scan and odometry (when new), the command, the mirrored obstacles, the
-mode, the look-ahead, the runtime's watch events (``rt.events``, if it keeps them), the walls
-and goal (``/twin/world``: on the first cycle, when they change and every ``WORLD_PERIOD``), and
-a remembered map (``/twin/map``) from ``grid(runtime)`` when one is given.
+mode, the twin's clearance, the look-ahead, the runtime's watch events (``rt.events``, if it
+keeps them), the walls and goal (``/twin/world``: on the first cycle, when they change and every
+``WORLD_PERIOD``), and a remembered map (``/twin/map``) from ``grid(runtime)`` when one is given.
 """
 
 from __future__ import annotations
@@ -101,6 +101,9 @@ class MissionLog:
             xy = (rt.last_odom.x, rt.last_odom.y) if rt.last_odom else None
             rl.obstacles(static + boxes + moving, t, robot_xy=xy)
         rl.mode(str(rt.modes.mode), t)
+        clearance = getattr(rt.twin, "clearance", None) if rt.s.method != "td3" else None
+        if isinstance(clearance, int | float) and math.isfinite(clearance):
+            rl.clearance(clearance, t)  # td3 drives without the twin: no clearance there
         if verdict is not None and verdict.path:
             rl.path(verdict.path, t)
         events = getattr(rt, "events", None)

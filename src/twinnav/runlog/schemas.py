@@ -45,6 +45,13 @@ class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
 
 
 @dataclass
+class Float64(IdlStruct, typename="std_msgs::msg::dds_::Float64_"):
+    """``std_msgs/Float64``: one number (a plot's series in Foxglove)."""
+
+    data: t.float64 = 0.0
+
+
+@dataclass
 class ColorRGBA(IdlStruct, typename="std_msgs::msg::dds_::ColorRGBA_"):
     """``std_msgs/ColorRGBA``: each channel in [0, 1]; a = 1 is opaque."""
 
@@ -205,6 +212,7 @@ ROS_TYPE_NAMES: dict[type[IdlStruct], str] = {
     **ros.ROS_TYPE_NAMES,
     Duration: "builtin_interfaces/msg/Duration",
     String: "std_msgs/msg/String",
+    Float64: "std_msgs/msg/Float64",
     ColorRGBA: "std_msgs/msg/ColorRGBA",
     PoseStamped: "geometry_msgs/msg/PoseStamped",
     Transform: "geometry_msgs/msg/Transform",
@@ -241,6 +249,9 @@ string frame_id
 """,
     "std_msgs/msg/String": """
 string data
+""",
+    "std_msgs/msg/Float64": """
+float64 data
 """,
     "std_msgs/msg/ColorRGBA": """
 float32 r

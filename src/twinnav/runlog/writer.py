@@ -20,6 +20,7 @@ and, registered when first written:
 - ``/twin/path`` (``nav_msgs/msg/Path``): a plan, when there is one (the operator's, say).
 - ``/twin/retraining`` (``twinnav_msgs/msg/RetrainingStatus``): progress at each episode's end.
 - ``/twin/teleop`` (``geometry_msgs/msg/Twist``): each command a human gave the virtual robot.
+- ``/twin/clearance`` (``std_msgs/msg/Float64``): the robot's clearance [m] in the twin.
 
 Times. Every method takes ``stamp`` [s] on the *mission clock*; the message's log time, publish
 time and header stamp are the mission's start plus it. ``start_mission(wall_start)`` puts the
@@ -81,7 +82,7 @@ from twinnav.runlog.markers import (
     stamp_to_nanoseconds,
     world_markers,
 )
-from twinnav.runlog.schemas import String
+from twinnav.runlog.schemas import Float64, String
 
 logger = logging.getLogger("twinnav.runlog.mcap_log")  # one logger for the run log
 
@@ -98,6 +99,7 @@ TOPIC_MAP = "/twin/map"
 TOPIC_PLAN = "/twin/path"
 TOPIC_RETRAINING = "/twin/retraining"
 TOPIC_TELEOP = "/twin/teleop"
+TOPIC_CLEARANCE = "/twin/clearance"
 
 # ROS 2 type of each topic registered when the log opens, in that order.
 TOPIC_TYPES: dict[str, str] = {
@@ -117,6 +119,7 @@ LATE_TOPIC_TYPES: dict[str, str] = {
     TOPIC_PLAN: "nav_msgs/msg/Path",
     TOPIC_RETRAINING: "twinnav_msgs/msg/RetrainingStatus",
     TOPIC_TELEOP: "geometry_msgs/msg/Twist",
+    TOPIC_CLEARANCE: "std_msgs/msg/Float64",
 }
 
 # Size of a chunk: about ten 0.1 s cycles of a 360-beam scan before compression.
@@ -304,6 +307,10 @@ class RunLog:
         """Log a human's command to the virtual robot, ``v`` [m/s], ``omega`` [rad/s], as a
         ``geometry_msgs/Twist`` on ``/twin/teleop``."""
         return self._write(TOPIC_TELEOP, stamp, lambda t: ros.velocity_to_twist(v, omega))
+
+    def clearance(self, metres: float, stamp: float) -> bool:
+        """Log the robot's clearance [m] (surface to nearest obstacle) on ``/twin/clearance``."""
+        return self._write(TOPIC_CLEARANCE, stamp, lambda t: Float64(data=float(metres)))
 
     # -- state and ending ---------------------------------------------------------------------
 
