@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 
 from twinnav.errors import EXIT_USER_ERROR, TwinnavError, UserError
 
@@ -94,14 +95,30 @@ def cmd_export(args) -> int:
 
 
 def cmd_log(args) -> int:
-    """``twinnav log info FILE`` / ``twinnav log repair FILE [--out F] [--force]``."""
+    """``twinnav log info|repair|preview FILE`` and ``twinnav log layout`` (docs/FOXGLOVE.md)."""
     from twinnav.runlog import info
 
+    if args.action == "layout":
+        if args.out is None:
+            print(info.LAYOUT)
+        else:
+            print(f"wrote {info.copy_layout(args.out, force=args.force)}")
+        return 0
+    if args.file is None:
+        raise UserError(f"log {args.action}: name the MCAP file")
     if args.action == "info":
         print(info.format_description(info.describe(args.file)))
-        return 0
-    target, copied = info.repair_file(args.file, args.out, force=args.force)
-    print(f"wrote {target}: {copied} messages, with summary and footer")
+    elif args.action == "repair":
+        target, copied = info.repair_file(args.file, args.out, force=args.force)
+        print(f"wrote {target}: {copied} messages, with summary and footer")
+    else:
+        from twinnav.runlog.preview import render_preview  # the plot extra
+
+        described = info.describe(args.file)
+        if not described["messages"]:
+            raise UserError(f"{args.file}: no messages to draw")
+        out = args.out or str(Path(args.file).with_suffix(".png"))
+        print(f"wrote {render_preview(args.file, out, at=args.at)}")
     return 0
 
 
@@ -109,14 +126,22 @@ def add_log_parser(sub) -> None:
     """The ``log`` command's parser (docs/FOXGLOVE.md)."""
     s = sub.add_parser(
         "log",
-        help="inspect an MCAP run log, or repair one cut short by a kill",
+        help="inspect, repair or draw an MCAP run log; the Foxglove layout",
         description="info: size, completeness, time range and topics. repair: write what is "
-        "readable as a new complete file with summary and footer (default FILE.repaired.mcap).",
+        "readable as a new complete file with summary and footer (default FILE.repaired.mcap). "
+        "preview: a PNG of what the log holds (matplotlib, not Foxglove). layout: the shipped "
+        "Foxglove layout's path, or a copy with --out.",
     )
-    s.add_argument("action", choices=["info", "repair"])
-    s.add_argument("file", help="an MCAP run log")
-    s.add_argument("-o", "--out", default=None, help="repair: the output file")
-    s.add_argument("--force", action="store_true", help="repair: overwrite the output file")
+    s.add_argument("action", choices=["info", "repair", "preview", "layout"])
+    s.add_argument("file", nargs="?", default=None, help="an MCAP run log")
+    s.add_argument("-o", "--out", default=None, help="the output file (repair, preview, layout)")
+    s.add_argument("--force", action="store_true", help="overwrite the output file")
+    s.add_argument(
+        "--at",
+        type=float,
+        default=None,
+        help="preview: seconds into the log to draw (default: the first retraining)",
+    )
     s.set_defaults(func=cmd_log)
 
 

@@ -321,3 +321,75 @@ def test_new_structs_match_rosbags_definitions():
         assert [f for f in cls.__dataclass_fields__] == names
         theirs = store.generate_msgdef(s.ROS_TYPE_NAMES[cls], ros_version=2)[0]
         assert s.schema_text(s.ROS_TYPE_NAMES[cls]).strip() == theirs.strip()
+
+
+# -- the shipped layout and the preview ---------------------------------------------------------
+
+
+def field_type(type_name: str, field: str) -> str:
+    """The type of ``field`` in ``type_name``'s .msg definition ("pkg/msg/Name" or a base type)."""
+    for line in s.DEFINITIONS[type_name].strip().splitlines():
+        kind, name = line.split()[:2]
+        if name == field and "=" not in line:
+            kind = kind.split("[")[0]
+            return f"{kind.split('/')[0]}/msg/{kind.split('/')[1]}" if "/" in kind else kind
+    raise AssertionError(f"{type_name} has no field {field}")
+
+
+def test_the_layout_names_only_topics_and_fields_the_log_writes(tmp_path, capsys):
+    from twinnav.runlog import info, writer
+
+    layout = json.loads(info.LAYOUT.read_text())
+    panels, stack = set(), [layout["layout"]]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, str):
+            panels.add(node)
+        else:
+            stack += [node["first"], node["second"]]
+    assert panels == set(layout["configById"])
+    assert {p.split("!")[0] for p in panels} >= {"3D", "Plot", "StateTransitions", "RawMessages"}
+    types = {**writer.TOPIC_TYPES, **writer.LATE_TOPIC_TYPES}
+    config = layout["configById"]
+    assert set(config["3D!twin"]["topics"]) <= set(types)
+    assert {"/scan", "/twin/obstacles", "/twin/world", "/twin/lookahead", "/twin/path"} <= set(
+        config["3D!twin"]["topics"]
+    )
+    paths = [p["value"] for c in config.values() for p in c.get("paths", [])]
+    assert "/twin/mode.data" in paths and "/twin/clearance.data" in paths
+    for path in paths:  # every message path resolves in the schema the log writes
+        topic, *fields = path.split(".")
+        kind = types[topic]
+        for field in fields:
+            kind = field_type(kind, field)
+        assert "/" not in kind, path  # ends on a number or string: plottable
+    raw = [c["topicPath"] for c in config.values() if "topicPath" in c]
+    assert raw and set(raw) <= set(types)
+    assert cli_main(["log", "layout", "-o", str(tmp_path / "layout.json")]) == 0
+    assert json.loads((tmp_path / "layout.json").read_text()) == layout
+
+
+def test_preview_draws_what_the_log_holds(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from PIL import Image
+
+    path = tmp_path / "p.mcap"
+    with RunLog(path) as log:
+        log.start_mission()
+        log.world(10.0, 8.0, (9.0, 4.0), 0.0)
+        for i in range(20):
+            t = 0.1 * i
+            fake_cycle(log, t)
+            log.clearance(1.0 - 0.02 * i, t)
+        log.mode("RETRAINING", 2.0)
+        log.retraining({"episodes": 1, "budget_used": 0.5}, 2.5)
+        log.teleop(0.2, 0.1, 2.6)
+    assert cli_main(["log", "preview", str(path)]) == 0
+    png = tmp_path / "p.png"
+    assert f"wrote {png}" in capsys.readouterr().out
+    image = np.asarray(Image.open(png).convert("L"), dtype=float)
+    assert image.shape[0] > 400 and image.std() > 10  # drawn, not blank
+    empty = tmp_path / "empty.mcap"
+    RunLog(empty).close()
+    assert cli_main(["log", "preview", str(empty)]) == 2
+    assert "no messages" in capsys.readouterr().err

@@ -4,7 +4,8 @@
 SIGTERM) and otherwise reads it front to back up to the last whole record (a run killed with
 SIGKILL, or still running); ``format_description`` says it in a few lines. ``repair_file`` writes
 what is readable as a new complete file with summary and footer (``reader.repair_log``), beside
-the original unless told where, never over a file unless told to.
+the original unless told where, never over a file unless told to. ``LAYOUT`` is the shipped
+Foxglove layout; ``copy_layout`` puts a copy where a user wants it.
 """
 
 from __future__ import annotations
@@ -19,9 +20,12 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from twinnav.errors import UserError
+from twinnav.io import atomic_write
 from twinnav.runlog.reader import complete_length, read_raw, repair_log
 
 REPAIRED_SUFFIX = ".repaired.mcap"
+# The shipped Foxglove layout (docs/FOXGLOVE.md): 3D view, mode, clearance, retraining, events.
+LAYOUT = Path(__file__).with_name("foxglove-layout.json")
 
 
 def _open_log(path: str | os.PathLike[str]):
@@ -157,3 +161,19 @@ def repair_file(
     except OSError as error:
         raise UserError(f"{out}: cannot be written ({error.strerror})") from error
     return out, copied
+
+
+def copy_layout(target: str | os.PathLike[str], *, force: bool = False) -> Path:
+    """Write the shipped Foxglove layout to ``target`` (refused if it exists, unless ``force``)."""
+    out = Path(target)
+    if out.exists() and not force:
+        raise UserError(f"{out}: exists (--force to overwrite)")
+    if not out.parent.is_dir():
+        raise UserError(f"{out.parent}: no such folder")
+    data = LAYOUT.read_bytes()
+    try:
+        with atomic_write(out, "wb") as f:
+            f.write(data)
+    except OSError as error:
+        raise UserError(f"{out}: cannot be written ({error.strerror})") from error
+    return out
