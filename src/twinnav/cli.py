@@ -117,7 +117,9 @@ def cmd_log(args) -> int:
         described = info.describe(args.file)
         if not described["messages"]:
             raise UserError(f"{args.file}: no messages to draw")
-        out = args.out or str(Path(args.file).with_suffix(".png"))
+        out = Path(args.out or Path(args.file).with_suffix(".png"))
+        if out.exists() and not args.force:
+            raise UserError(f"{out}: exists (--force to overwrite)")
         print(f"wrote {render_preview(args.file, out, at=args.at)}")
     return 0
 

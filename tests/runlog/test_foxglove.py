@@ -221,6 +221,11 @@ def test_a_retraining_mission_logs_retraining_and_the_human(tmp_path, attach):
         assert len(teleop) == result.human_steps
         assert all(abs(m.linear.x) <= 1.0 for m in teleop)
         assert [e for e in progress if e.driver] and len(progress) >= 1
+        virtual = [m for topic, _, m in messages if topic == "/twin/virtual_pose"]
+        assert len(virtual) >= result.human_steps  # the world the human drives, each step
+        assert all(m.header.frame_id == "odom" for m in virtual)
+        xs = [m.pose.position.x for m in virtual]
+        assert 0.0 <= min(xs) and max(xs) <= 20.0 and len(set(xs)) > 1  # in the arena, moving
     else:  # joined after the retraining: its result, but not the commands
         assert not teleop
     mode_times = {m.data: t for topic, t, m in messages if topic == "/twin/mode"}

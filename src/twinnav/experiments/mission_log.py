@@ -9,7 +9,8 @@ the runtime:
 - ``on_retrain_status`` (chained, the previous hook still called): ``/twin/retraining`` at each
   episode's end, and the runtime's record of the retraining when it ends;
 - the human's ``command``: each command given is logged on ``/twin/teleop``, and the
-  operator's plan (a ``path`` attribute, if it has one) on ``/twin/path``.
+  operator's plan (a ``path`` attribute, if it has one) on ``/twin/path``; the human's
+  ``notify`` and the retraining status: the virtual robot on ``/twin/virtual_pose``.
 
 While a retraining runs the mission clock stands still (the runtime adds the retraining's wall
 time when it ends), so messages then are stamped with the clock at the halt plus the wall time
@@ -131,7 +132,10 @@ class MissionLog:
 
         def on_status(status: dict) -> None:
             if self._rt is rt:
-                self.runlog.retraining(status, self.now(rt))
+                t = self.now(rt)
+                self.runlog.retraining(status, t)
+                if status.get("pose") is not None:
+                    self.runlog.virtual_pose(status["pose"], t)
             if previous is not None:
                 previous(status)
 
@@ -145,11 +149,19 @@ class MissionLog:
         self._tap_human(rt)
 
     def _tap_human(self, rt) -> None:
-        """Log each command the human gives (the human object stays the same one)."""
+        """Log each command the human gives, and the pose of the virtual robot they see (the
+        human object stays the same one: its methods are wrapped on the instance)."""
         human = getattr(rt, "human", None)
         if human is None or not callable(getattr(human, "command", None)):
             return
-        command = human.command
+        command, notify = human.command, getattr(human, "notify", None)
+        own = dict(getattr(human, "__dict__", {}))  # wrappers someone set before us
+
+        def notified(status: dict):
+            if self._rt is rt and isinstance(status, dict) and status.get("pose") is not None:
+                if status.get("driver") == "human":
+                    self.runlog.virtual_pose(status["pose"], self.now(rt))
+            return notify(status)
 
         def logged(now: float):
             cmd = command(now)
@@ -165,13 +177,19 @@ class MissionLog:
 
         try:
             human.command = logged
+            if callable(notify):
+                human.notify = notified
         except AttributeError:  # a class with slots: no teleop topic
             log.info("run log: cannot follow the commands of %s", type(human).__name__)
             return
 
         def untap() -> None:
-            if human.__dict__.get("command") is logged:
-                del human.command
+            for name, ours in (("command", logged), ("notify", notified)):
+                if human.__dict__.get(name) is ours:
+                    if name in own:
+                        setattr(human, name, own[name])
+                    else:
+                        delattr(human, name)
 
         self._undo.append(untap)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import datetime
 import os
+import stat
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -158,6 +159,7 @@ def repair_file(
         raise UserError(f"{out.parent}: no such folder")
     try:
         copied = repair_log(source, out)
+        os.chmod(out, stat.S_IMODE(os.stat(source).st_mode))  # as readable as the original
     except OSError as error:
         raise UserError(f"{out}: cannot be written ({error.strerror})") from error
     return out, copied

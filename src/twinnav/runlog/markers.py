@@ -5,6 +5,7 @@
 ``odom_transform`` gives ``odom -> base_link``; ``lookahead_path`` a ``nav_msgs/Path`` (the
 look-ahead or a plan); ``world_markers`` the arena's walls and the goal; ``occupancy_grid`` a
 remembered map as ``nav_msgs/OccupancyGrid``; ``retraining_status`` a retraining's progress;
+``pose_stamped`` a pose (the virtual robot's during a retraining);
 ``event_json`` a mode change as JSON; ``stamp_to_nanoseconds`` an MCAP log time.
 
 Every builder is pure (data in, message out) so the live ROS 2 topics publish the same messages.
@@ -154,6 +155,19 @@ def lookahead_path(points: Iterable[Sequence[float]], stamp: float) -> schemas.P
         for p in points
     ]
     return schemas.Path(header=header, poses=poses)
+
+
+def pose_stamped(pose: Sequence[float], stamp: float, frame_id: str = ODOM_FRAME) -> PoseStamped:
+    """(x, y, yaw) [m, m, rad] -> ``geometry_msgs/PoseStamped`` in ``frame_id`` (z = 0).
+
+    ``ValueError`` for a non-finite value."""
+    x, y, yaw = (float(v) for v in pose[:3])
+    if not all(math.isfinite(v) for v in (x, y, yaw)):
+        raise ValueError(f"pose {tuple(pose)!r} is not finite")
+    return PoseStamped(
+        header=_header(stamp, frame_id),
+        pose=Pose(position=Point(x=x, y=y), orientation=ros.yaw_to_quaternion(yaw)),
+    )
 
 
 def event_json(event: Mapping[str, Any] | Any) -> str:

@@ -151,6 +151,16 @@ def _top_view(ax, topics: dict, moment: float) -> None:
     if scan is not None:
         pts = _scan_points(scan, _last_before(topics.get("/tf", []), moment))
         ax.scatter(pts[:, 0], pts[:, 1], s=4, color="#e0b000", label="/scan", zorder=4)
+    virtual = [
+        (m.pose.position.x, m.pose.position.y)
+        for when, m in topics.get("/twin/virtual_pose", [])
+        if when <= moment
+    ]
+    if virtual:
+        xy = np.array(virtual)
+        ax.plot(
+            xy[:, 0], xy[:, 1], ".", ms=5, color="#7828b4", label="/twin/virtual_pose", zorder=6
+        )
     for topic, colour in (("/twin/lookahead", "#ff8c00"), ("/twin/path", "#b040ff")):
         path = _last_before(topics.get(topic, []), moment)
         if path is not None and path.poses:
@@ -219,19 +229,22 @@ def render_preview(
     if status:
         progress.step(
             [w - start for w, _ in status],
-            [m.budget_used for _, m in status],
+            [m.episodes for _, m in status],
             where="post",
-            label="/twin/retraining budget used",
+            label="/twin/retraining episodes",
         )
     teleop = topics.get("/twin/teleop", [])
     if teleop:
-        progress.plot(
+        human = progress.twinx()
+        human.plot(
             [w - start for w, _ in teleop],
             [m.linear.x for _, m in teleop],
             ".",
             ms=3,
-            label="/twin/teleop v [m/s]",
+            color="#7828b4",
+            label="/twin/teleop v [m/s] (right)",
         )
+        _legend(human, fontsize=7, loc="lower right")
     _legend(progress, fontsize=7, loc="upper left")
     progress.set_xlabel("time since the log's first message [s]")
     note = fig.add_subplot(grid[3, :])

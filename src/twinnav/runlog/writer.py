@@ -21,6 +21,8 @@ and, registered when first written:
 - ``/twin/retraining`` (``twinnav_msgs/msg/RetrainingStatus``): progress at each episode's end.
 - ``/twin/teleop`` (``geometry_msgs/msg/Twist``): each command a human gave the virtual robot.
 - ``/twin/clearance`` (``std_msgs/msg/Float64``): the robot's clearance [m] in the twin.
+- ``/twin/virtual_pose`` (``geometry_msgs/msg/PoseStamped``): the virtual robot during a
+  retraining (the world the human drives, or the agent's first).
 
 Times. Every method takes ``stamp`` [s] on the *mission clock*; the message's log time, publish
 time and header stamp are the mission's start plus it. ``start_mission(wall_start)`` puts the
@@ -78,6 +80,7 @@ from twinnav.runlog.markers import (
     obstacle_markers,
     occupancy_grid,
     odom_transform,
+    pose_stamped,
     retraining_status,
     stamp_to_nanoseconds,
     world_markers,
@@ -100,6 +103,7 @@ TOPIC_PLAN = "/twin/path"
 TOPIC_RETRAINING = "/twin/retraining"
 TOPIC_TELEOP = "/twin/teleop"
 TOPIC_CLEARANCE = "/twin/clearance"
+TOPIC_VIRTUAL = "/twin/virtual_pose"
 
 # ROS 2 type of each topic registered when the log opens, in that order.
 TOPIC_TYPES: dict[str, str] = {
@@ -120,6 +124,7 @@ LATE_TOPIC_TYPES: dict[str, str] = {
     TOPIC_RETRAINING: "twinnav_msgs/msg/RetrainingStatus",
     TOPIC_TELEOP: "geometry_msgs/msg/Twist",
     TOPIC_CLEARANCE: "std_msgs/msg/Float64",
+    TOPIC_VIRTUAL: "geometry_msgs/msg/PoseStamped",
 }
 
 # Size of a chunk: about ten 0.1 s cycles of a 360-beam scan before compression.
@@ -311,6 +316,11 @@ class RunLog:
     def clearance(self, metres: float, stamp: float) -> bool:
         """Log the robot's clearance [m] (surface to nearest obstacle) on ``/twin/clearance``."""
         return self._write(TOPIC_CLEARANCE, stamp, lambda t: Float64(data=float(metres)))
+
+    def virtual_pose(self, pose: Sequence[float], stamp: float) -> bool:
+        """Log the virtual robot's (x, y, yaw) [m, m, rad] in ``odom`` on
+        ``/twin/virtual_pose``."""
+        return self._write(TOPIC_VIRTUAL, stamp, lambda t: pose_stamped(pose, t))
 
     # -- state and ending ---------------------------------------------------------------------
 
