@@ -176,6 +176,7 @@ def copy_layout(target: str | os.PathLike[str], *, force: bool = False) -> Path:
     try:
         with atomic_write(out, "wb") as f:
             f.write(data)
+        os.chmod(out, 0o644)  # a layout to share, not a private temp file
     except OSError as error:
         raise UserError(f"{out}: cannot be written ({error.strerror})") from error
     return out
