@@ -81,6 +81,7 @@ _ARRAY_NAME = re.compile(r"[A-Za-z0-9_\-][A-Za-z0-9_.\-]*(/[A-Za-z0-9_\-][A-Za-z
 _MODULES = ("actor", "critic", "actor_target", "critic_target")
 
 
+
 @dataclass
 class Checkpoint:
     """What :func:`load_checkpoint` returns."""

@@ -43,6 +43,7 @@ DEFAULT_COLLISION_DISTANCE = 0.7  # [m] the paper's Husky minimum collision dist
 DEFAULT_GOAL_CLEARANCE = 1.5  # [m] goal radius 0.5 + collision distance 0.7 + 0.3 margin
 
 
+
 @dataclass(frozen=True, slots=True)
 class Circle:
     x: float  # [m]
