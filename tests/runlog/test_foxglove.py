@@ -183,7 +183,14 @@ def retraining_mission(path: Path, attach: bool):
     retrain = RetrainSettings(max_episodes=4, max_seconds=30, worlds=2, episode_steps=20,
                               human_episodes=1)  # fmt: skip
     st = TwinSettings(method="hitl", max_steps=40, max_retrainings=1, retrain=retrain)
-    recorder = MissionRecorder(sc, log=str(path))
+    occupancy = None
+    if attach:  # a remembered map with one sweep in it: a wall 2 m ahead of (5, 5)
+        from twinnav.twin.occupancy import OccupancyMap
+
+        occupancy = OccupancyMap(sc.width, sc.height)
+        angles = np.linspace(-0.3, 0.3, 31)
+        occupancy.update((5.0, 5.0, 0.0), angles, 2.0 / np.cos(angles), range_max=10.0)
+    recorder = MissionRecorder(sc, log=str(path), grid=lambda rt: occupancy)
     rt = TwinRuntime(SimulatedRobot(sc, "ideal", seed=0), sc.width, sc.height, sc.goal, agent, st,
                      nav=NavConfig(), buffers=rehearsal_buffers(agent, NavConfig(), steps=200),
                      human=ScriptedHuman(sc.width, sc.height, seed=0),
@@ -194,13 +201,13 @@ def retraining_mission(path: Path, attach: bool):
         result = rt.run()
     finally:
         recorder.close()
-    return result
+    return result, occupancy
 
 
 @pytest.mark.parametrize("attach", [True, False], ids=["attached", "first-cycle"])
 def test_a_retraining_mission_logs_retraining_and_the_human(tmp_path, attach):
     path = tmp_path / "retrain.mcap"
-    result = retraining_mission(path, attach)
+    result, occupancy = retraining_mission(path, attach)
     assert result.retrainings and result.human_steps > 0
     summary, messages = independent_messages(path)
     assert summary is not None
@@ -226,6 +233,14 @@ def test_a_retraining_mission_logs_retraining_and_the_human(tmp_path, attach):
         assert all(m.header.frame_id == "odom" for m in virtual)
         xs = [m.pose.position.x for m in virtual]
         assert 0.0 <= min(xs) and max(xs) <= 20.0 and len(set(xs)) > 1  # in the arena, moving
+        (grid,) = [m for topic, _, m in messages if topic == "/twin/map"][:1]
+        rows, cols = occupancy.spec.shape
+        assert (grid.info.height, grid.info.width) == (rows, cols)
+        assert grid.info.resolution == pytest.approx(0.1)  # float32
+        cells = np.asarray(grid.data).reshape(rows, cols)
+        r, c = occupancy.spec.cell(7.0, 5.0)
+        assert cells[r, c] > 50 > cells[occupancy.spec.cell(6.0, 5.0)] >= 0  # wall, free
+        assert cells[occupancy.spec.cell(15.0, 12.0)] == -1  # never seen
     else:  # joined after the retraining: its result, but not the commands
         assert not teleop
     mode_times = {m.data: t for topic, t, m in messages if topic == "/twin/mode"}

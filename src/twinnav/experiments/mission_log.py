@@ -17,7 +17,8 @@ time when it ends), so messages then are stamped with the clock at the halt plus
 since. Each cycle logs scan and odometry (when new), the command, the mirrored obstacles, the
 mode, the twin's clearance, the look-ahead, the runtime's watch events (``rt.events``, if it
 keeps them), the walls and goal (``/twin/world``: on the first cycle, when they change and every
-``WORLD_PERIOD``), and a remembered map (``/twin/map``) from ``grid(runtime)`` when one is given.
+``WORLD_PERIOD``), and a remembered map (``/twin/map``) from ``grid(runtime)`` when one is
+given, else from the runtime's ``occupancy`` (a ``twin.occupancy.OccupancyMap``) if it has one.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ import math
 import time
 from collections.abc import Callable
 from typing import Any
+
+import numpy as np
 
 from twinnav.twin.modes import Mode, Transition
 
@@ -42,8 +45,10 @@ MAX_AGE = 1.0  # [s]
 class MissionLog:
     """Logs one mission into ``runlog`` (a ``twinnav.runlog.RunLog``); see the module docstring.
 
-    ``grid(runtime)`` may return None or a map: an object with ``cells``, ``resolution`` [m]
-    and ``origin`` (x, y[, yaw]), or such a tuple (see ``markers.occupancy_grid``).
+    ``grid(runtime)`` may return None or a map: an ``OccupancyMap``, an object with ``cells``,
+    ``resolution`` [m] and ``origin`` (x, y[, yaw]), or such a tuple (see
+    ``markers.occupancy_grid``); it is logged when its ``version`` changes, and every
+    ``WORLD_PERIOD``.
     ``plan(runtime)`` may return None or (x, y) points [m] in ``odom``; default: the human
     operator's ``path`` while a human may steer.
     """
@@ -250,19 +255,29 @@ class MissionLog:
             self._world, self._world_at = world, t
 
     def _log_grid(self, rt, t: float) -> None:
-        if self._grid is None:
-            return
-        grid = self._grid(rt)
+        grid = self._grid(rt) if self._grid is not None else getattr(rt, "occupancy", None)
         if grid is None:
+            return
+        seen = (id(grid), getattr(grid, "version", 0))
+        if seen == self._grid_seen and t - self._grid_at < WORLD_PERIOD:
             return
         if isinstance(grid, tuple):
             cells, resolution, origin = grid
+        elif hasattr(grid, "log_odds") and hasattr(grid, "spec"):  # twin.occupancy.OccupancyMap
+            cells, resolution, origin = map_cells(grid), grid.spec.resolution, (0.0, 0.0)
         else:
             cells, resolution, origin = grid.cells, grid.resolution, grid.origin
-        seen = (id(cells), getattr(grid, "version", 0))
-        if seen != self._grid_seen or t - self._grid_at >= WORLD_PERIOD:
-            self.runlog.occupancy(cells, resolution, origin, t)
-            self._grid_seen, self._grid_at = seen, t
+        self.runlog.occupancy(cells, resolution, origin, t)
+        self._grid_seen, self._grid_at = seen, t
+
+
+def map_cells(occupancy) -> np.ndarray:
+    """An ``OccupancyMap``'s log-odds -> occupancy 0..100 (its probability), -1 where no beam
+    has given evidence; rows run along y from the arena's lower-left corner."""
+    log_odds = np.asarray(occupancy.log_odds, dtype=np.float64)
+    cells = np.rint(100.0 / (1.0 + np.exp(-log_odds))).astype(np.int8)
+    cells[log_odds == 0.0] = -1
+    return cells
 
 
 def _age(rt) -> Callable[[float], float]:

@@ -2,7 +2,8 @@
 
 TD3 (the pre-trained policy drives the robot on its raw scans), TD3DT (the twin with retraining)
 and the human-assisted twin (the scripted operator) run missions on the test scenarios under a
-reality profile over several seeds, one worker process per core. ``DIR/README.md`` gets the table
+reality profile over several seeds, as tasks of the execution layer (one
+worker process per core, or a Ray cluster with ``--ray``). ``DIR/README.md`` gets the table
 with 95 % intervals (Wilson for rates, t for times) beside the paper's published numbers, the
 mission-level figures, and PNG figures; ``DIR/results.json`` every number.
 """
@@ -11,14 +12,39 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
+from twinnav.agent.config import TD3Config
+from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
+from twinnav.agent.train import Trainer
+from twinnav.experiments.execution import (
+    Task,
+    make_backend,
+    raise_failures,
+    retry_report,
+    run_tasks,
+    worker_cache,
+)
+from twinnav.experiments.missions import (
+    COLLISION,
+    DEFAULT_MODEL,
+    SUCCESS,
+    load_pretrained,
+    rehearsal_buffers,
+    run_mission,
+)
 from twinnav.experiments.stats import mean_ci, wilson
+from twinnav.human.operators import make_operator
+from twinnav.io import atomic_write, write_json, write_text
+from twinnav.outputs import check_report_folder
+from twinnav.robots.reality import load_profile
+from twinnav.sim.render import Frame, draw, save_png
+from twinnav.sim.scenario import Box, Circle, load_scenario
+from twinnav.twin.retrain import RetrainSettings
+from twinnav.twin.runtime import TwinSettings
 
 METHODS = ("td3", "td3dt", "hitl")
 LABELS = {"td3": "TD3", "td3dt": "TD3DT", "hitl": "Proposed (human-assisted twin)"}
@@ -29,34 +55,28 @@ PAPER = {
     "td3": {"success": 65, "collision": 25, "timeout": 10, "travel_s": 17},
     "td3dt": {"success": 70, "collision": 20, "timeout": 10, "travel_s": 14},
 }
-
-_WORKER: dict = {}
-
-
-def _init_worker(model, retrain_seconds):
-    import torch
-
-    from twinnav.experiments.missions import load_pretrained
-
-    torch.set_num_threads(1)
-    _WORKER.update(pre=load_pretrained(model), retrain_seconds=retrain_seconds)
+REPORT_FILES = ("README.md", "results.json")  # what a reproduce folder holds
 
 
-def _job(args):
-    from twinnav.experiments.commands import _human
-    from twinnav.experiments.missions import rehearsal_buffers, run_mission
-    from twinnav.twin.retrain import RetrainSettings
-    from twinnav.twin.runtime import TwinSettings
-
-    scenario, method, seed, reality = args
-    pre = _WORKER["pre"]
+def mission_task(inputs: dict, workdir) -> dict:
+    """One mission as an execution-layer task (pool or Ray): the pre-trained model is loaded
+    once per worker process; returns the mission report with its trajectory."""
+    scenario, method, seed = inputs["scenario"], inputs["method"], inputs["seed"]
+    pre = worker_cache(("pretrained", inputs["model"]), lambda: load_pretrained(inputs["model"]))
     buffers = None
     if method != "td3":
         buffers = pre.buffers or rehearsal_buffers(pre.agent, pre.nav, seed=seed)
-    st = TwinSettings(retrain=RetrainSettings(max_seconds=_WORKER["retrain_seconds"]))
-    human = _human(method, "scripted", scenario, seed)
+    st = TwinSettings(retrain=RetrainSettings(max_seconds=inputs["retrain_seconds"]))
+    human = make_operator(method, "scripted", scenario, seed)
     rep = run_mission(
-        scenario, method, pre, reality=reality, seed=seed, human=human, settings=st, buffers=buffers
+        scenario,
+        method,
+        pre,
+        reality=inputs["reality"],
+        seed=seed,
+        human=human,
+        settings=st,
+        buffers=buffers,
     )
     d = rep.to_dict()
     d["trajectory"] = [list(p) for p in rep.trajectory]
@@ -73,28 +93,50 @@ def run(
     retrain_seconds: float | None = None,
     scenarios=SCENARIOS,
     log=print,
+    force: bool = False,
+    backend=None,
 ) -> dict:
-    out = Path(out)
+    """All missions into ``out``; a folder that holds a report already needs ``force``."""
+    out = check_inputs(out, model, reality, scenarios, force)
     out.mkdir(parents=True, exist_ok=True)
     seeds = seeds or (1 if quick else 3)
     retrain_seconds = retrain_seconds or (20.0 if quick else 60.0)
-    workers = workers or max(1, len(os.sched_getaffinity(0)))
-    jobs = [(sc, m, s, reality) for s in range(seeds) for sc in scenarios for m in METHODS]
+    backend = backend or make_backend(workers)
+    model = str(model) if model else None
+    tasks = [
+        Task(
+            f"{sc}/{m}/{s}",
+            "twinnav.experiments.reproduce:mission_task",
+            {
+                "scenario": sc,
+                "method": m,
+                "seed": s,
+                "reality": reality,
+                "model": model,
+                "retrain_seconds": retrain_seconds,
+            },
+        )  # fmt: skip
+        for s in range(seeds)
+        for sc in scenarios
+        for m in METHODS
+    ]
     log(
-        f"{len(jobs)} missions ({len(scenarios)} scenarios x {len(METHODS)} methods x {seeds} "
-        f"seeds) on {workers} worker processes"
+        f"{len(tasks)} missions ({len(scenarios)} scenarios x {len(METHODS)} methods x {seeds} "
+        f"seeds) on {backend.describe()}"
     )
     t0 = time.perf_counter()
-    missions = []
-    with ProcessPoolExecutor(
-        workers, initializer=_init_worker, initargs=(model, retrain_seconds)
-    ) as pool:
-        for d in pool.map(_job, jobs):
-            missions.append(d)
+
+    def done(o):
+        if o.status == "ok":
+            d = o.result
             log(
                 f"[{time.perf_counter() - t0:6.0f} s] {d['scenario']:13s} {d['method']:6s} "
-                f"seed {d['seed']}: {d['outcome']}"
+                f"seed {d['seed']}: {d['outcome']} ({o.worker.get('host')}:{o.worker.get('pid')})"
             )
+
+    outcomes = run_tasks(tasks, backend, on_done=done, log=log)
+    raise_failures(outcomes)
+    missions = [{**o.result, "worker": o.worker, "attempts": o.attempts} for o in outcomes]
     results = {
         "quick": quick,
         "seeds": seeds,
@@ -103,31 +145,44 @@ def run(
         "wall_s": time.perf_counter() - t0,
         "methods": {},
         "paper": PAPER,
+        "backend": backend.describe(),
+        "retried": retry_report(outcomes),
     }
     for m in METHODS:
         results["methods"][m] = _method_stats([d for d in missions if d["method"] == m])
     results["missions"] = missions
     figures = _figures(out, missions, scenarios, model)
     results["figures"] = figures
-    from twinnav.io import write_json, write_text
-
     write_json(out / "results.json", results)
     write_text(out / "README.md", _readme(results, figures))
+    for line in results["retried"]:
+        log(f"retried: {line}")
     log(f"wrote {out / 'README.md'} and {out / 'results.json'} in {results['wall_s']:.0f} s")
     return results
 
 
+def check_inputs(out, model, reality, scenarios, force: bool) -> Path:
+    """Everything a worker would fail on, checked here first: one line, not a broken pool."""
+    out = check_report_folder(out, REPORT_FILES, force)
+    load_profile(reality)
+    for sc in scenarios:
+        load_scenario(sc)
+    load_pretrained(model)
+    return out
+
+
 def _method_stats(ms: list[dict]) -> dict:
     n = len(ms)
-    count = {o: sum(d["outcome"] == o for d in ms) for o in ("success", "collision")}
-    count["timeout"] = n - count["success"] - count["collision"]
+    success = sum(d["outcome"] == SUCCESS for d in ms)
+    collision = sum(d["outcome"] == COLLISION for d in ms)
+    count = {"success": success, "collision": collision, "timeout": n - success - collision}
     out = {"missions": n}
     for k, c in count.items():
         lo, hi = wilson(c, n)
         out[f"{k}_rate"] = c / n if n else 0.0
         out[f"{k}_ci"] = [lo, hi]
     for key, field in (("travel_time_s", "travel_time_s"), ("mission_time_s", "mission_time_s")):
-        ci = mean_ci([d[field] for d in ms if d["outcome"] == "success"])
+        ci = mean_ci([d[field] for d in ms if d["outcome"] == SUCCESS])
         out[key] = ci[0] if ci else None
         out[f"{key}_ci"] = [max(0.0, ci[1]), ci[2]] if ci else None  # a time is never negative
     retr = [r for d in ms for r in d["retrainings"]]
@@ -140,7 +195,7 @@ def _method_stats(ms: list[dict]) -> dict:
     out["per_scenario"] = {
         sc: {
             "missions": len(g := [d for d in ms if d["scenario"] == sc]),
-            "success_rate": sum(d["outcome"] == "success" for d in g) / len(g),
+            "success_rate": sum(d["outcome"] == SUCCESS for d in g) / len(g),
         }
         for sc in dict.fromkeys(d["scenario"] for d in ms)
     }
@@ -237,10 +292,6 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from twinnav.io import atomic_write
-    from twinnav.sim.render import Frame, draw, save_png
-    from twinnav.sim.scenario import load_scenario
-
     figs = {}
     # 1. training rewards: pre-training (shipped model's curve) and the retraining episodes
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
@@ -289,8 +340,6 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
     colours = {"td3": (200, 60, 40), "td3dt": (230, 140, 0), "hitl": (40, 150, 40)}
     for sc_name in scenarios:
         sc = load_scenario(sc_name)
-        from twinnav.sim.scenario import Box, Circle
-
         paths = []
         for m in METHODS:
             d = next(
@@ -340,8 +389,6 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
 
 
 def _pretraining_curve(model):
-    from twinnav.experiments.missions import DEFAULT_MODEL
-
     base = Path(model) if model else DEFAULT_MODEL
     for p in (base / "metrics.csv", base.parent / "metrics.csv"):
         if p.is_file():
@@ -356,16 +403,23 @@ def _pretraining_curve(model):
 
 def main(args) -> int:
     model = args.model
+    force = getattr(args, "force", False)
     if args.train:
-        from twinnav.agent.config import TD3Config
-        from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
-        from twinnav.agent.train import Trainer
-
+        check_report_folder(args.out, REPORT_FILES, force)  # before the pre-training, not after
         run_dir = Path(args.out) / "pretraining"
         settings = dataclasses.replace(SHIPPED_SETTINGS, max_minutes=3.0 if args.quick else 20.0)
         cfg: TD3Config = shipped_td3_config()
         print(f"pre-training for up to {settings.max_minutes:g} min into {run_dir}")
         Trainer(run_dir, settings, cfg).run()
         model = str(run_dir)
-    run(args.out, quick=args.quick, seeds=args.seeds, model=model, reality=args.reality)
+    backend = make_backend(getattr(args, "workers", None), getattr(args, "ray", None))
+    run(
+        args.out,
+        quick=args.quick,
+        seeds=args.seeds,
+        model=model,
+        reality=args.reality,
+        force=force,
+        backend=backend,
+    )
     return 0
