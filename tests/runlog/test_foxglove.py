@@ -336,7 +336,7 @@ def test_the_log_command_refuses_missing_and_foreign_files(tmp_path, capsys):
 
 def test_new_structs_match_rosbags_definitions():
     store = get_typestore(Stores.ROS2_JAZZY)
-    for cls in (s.MapMetaData, s.OccupancyGrid):
+    for cls in (s.MapMetaData, s.OccupancyGrid, s.Float64):
         names = [name for name, _ in store.fielddefs[s.ROS_TYPE_NAMES[cls]][1]]
         assert [f for f in cls.__dataclass_fields__] == names
         theirs = store.generate_msgdef(s.ROS_TYPE_NAMES[cls], ros_version=2)[0]
