@@ -272,7 +272,8 @@ def twin(args) -> int:
     else:
         human = make_operator(args.method, args.teleop, sc, args.seed)
     recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
-    hooks = MissionHooks(on_cycle=recorder.on_cycle, on_runtime=_twin_watchers(args))
+    hooks = MissionHooks(on_cycle=recorder.on_cycle,
+                         on_runtime=recorder.on_runtime(_twin_watchers(args)))  # fmt: skip
     try:
         with _robot_setup(args) as ros2_config:
             rep = run_mission(

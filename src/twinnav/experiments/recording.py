@@ -70,6 +70,16 @@ class MissionRecorder:
         if self.mission_log is not None:
             self.mission_log.attach(rt)
 
+    def on_runtime(self, then: Callable[[Any], Any] | None = None) -> Callable[[Any], Any]:
+        """An ``on_runtime`` hook that attaches the log, then runs ``then(rt)`` (if given) and
+        returns what it returns (its stop function)."""
+
+        def hook(rt):
+            self.attach(rt)
+            return then(rt) if then is not None else None
+
+        return hook
+
     def on_cycle(self, rt, verdict) -> None:
         self.n += 1
         odom = rt.last_odom
