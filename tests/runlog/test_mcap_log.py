@@ -463,8 +463,7 @@ def test_chunked_log_reads_by_index(tmp_path, options):
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        assert len(summary.chunk_indexes) >= 1
-        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+        assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
         decoded = list(reader.iter_decoded_messages())
     assert len(decoded) == summary.statistics.message_count == len(list(read_log(path)))
     events = []
@@ -505,8 +504,7 @@ def test_run_killed_with_sigkill_leaves_a_readable_file(tmp_path):
 
     records = list(read_raw(path))
     assert len(records) >= (reported + 1) * CHILD_MESSAGES_PER_CYCLE
-    order = ["/scan", "/odom", "/tf", "/cmd_vel", "/twin/obstacles", "/twin/mode"]
-    order.append("/twin/lookahead")
+    order = [topic for topic in ml.TOPIC_TYPES if topic != "/twin/events"]  # a cycle's, in order
     for k, (schema, channel, message) in enumerate(records):
         cycle, slot = divmod(k, CHILD_MESSAGES_PER_CYCLE)
         assert channel.topic == order[slot]
