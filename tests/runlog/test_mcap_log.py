@@ -213,7 +213,7 @@ def write_run(path: Path, **options) -> RunLog:
 @pytest.fixture(scope="module")
 def run_file(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("runlog") / "run.mcap"
-    log = write_run(path)
+    log = write_run(path, chunk_size=None)  # unchunked: the cut tests find each record
     assert not log.enabled and log.error is None and not log.dropped
     return path
 
@@ -456,14 +456,14 @@ def test_repair_gives_a_complete_indexed_file(tmp_path, run_file):
     assert got == kept
 
 
-def test_chunked_log_reads_by_index(tmp_path):
+@pytest.mark.parametrize("options", [{"chunk_size": 8 * 1024}, {}], ids=["8KiB", "default"])
+def test_chunked_log_reads_by_index(tmp_path, options):
     path = tmp_path / "chunked.mcap"
-    write_run(path, chunk_size=8 * 1024)  # zstd
+    write_run(path, **options)  # zstd
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        assert len(summary.chunk_indexes) > 1
-        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+        assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
         decoded = list(reader.iter_decoded_messages())
     assert len(decoded) == summary.statistics.message_count == len(list(read_log(path)))
     events = []
@@ -504,8 +504,7 @@ def test_run_killed_with_sigkill_leaves_a_readable_file(tmp_path):
 
     records = list(read_raw(path))
     assert len(records) >= (reported + 1) * CHILD_MESSAGES_PER_CYCLE
-    order = ["/scan", "/odom", "/tf", "/cmd_vel", "/twin/obstacles", "/twin/mode"]
-    order.append("/twin/lookahead")
+    order = [topic for topic in ml.TOPIC_TYPES if topic != "/twin/events"]  # a cycle's, in order
     for k, (schema, channel, message) in enumerate(records):
         cycle, slot = divmod(k, CHILD_MESSAGES_PER_CYCLE)
         assert channel.topic == order[slot]
@@ -584,7 +583,7 @@ def test_close_is_idempotent_and_later_writes_are_refused(tmp_path):
 
 def test_a_run_in_progress_can_be_read(tmp_path):
     path = tmp_path / "live.mcap"
-    with RunLog(path) as log:
+    with RunLog(path, chunk_size=None) as log:
         for i in range(3):
             log.scan(scan_at(i))
             log.mode("AUTONOMOUS", START + i * CYCLE)

@@ -276,9 +276,31 @@ def add_bench(sub) -> None:
     s.set_defaults(run="twinnav.cli.learning:bench")
 
 
+def add_log(sub) -> None:
+    s = sub.add_parser(
+        "log",
+        help="inspect, repair or draw an MCAP run log; the Foxglove layout",
+        description="info: size, completeness, time range and topics. repair: write what is "
+        "readable as a new complete file with summary and footer (default FILE.repaired.mcap). "
+        "preview: a PNG of what the log holds (matplotlib, not Foxglove). layout: the shipped "
+        "Foxglove layout's path, or a copy with --out. docs/FOXGLOVE.md.",
+    )
+    s.add_argument("action", choices=["info", "repair", "preview", "layout"])
+    s.add_argument("file", nargs="?", default=None, type=v.text, help="an MCAP run log")
+    s.add_argument("-o", "--out", type=v.text, help="the output file (repair, preview, layout)")
+    s.add_argument("--force", action="store_true", help="overwrite the output file")
+    s.add_argument(
+        "--at",
+        type=v.real(0.0, 1e9, lo_open=False),
+        default=None,
+        help="preview: seconds into the log to draw (default: the first retraining)",
+    )
+    s.set_defaults(run="twinnav.cli.logs:log")
+
+
 COMMANDS = (
     add_demo, add_scenarios, add_sim, add_train, add_eval, add_twin, add_reproduce, add_robot_sim,
-    add_sweep, add_export, add_import_sb3, add_bench,
+    add_sweep, add_export, add_import_sb3, add_bench, add_log,
 )  # fmt: skip
 
 

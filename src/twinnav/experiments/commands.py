@@ -294,7 +294,8 @@ def _operator(args, sc):
 
 def _twin_mission(args, sc, pre, human, ros) -> int:
     recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
-    hooks = MissionHooks(on_cycle=recorder.on_cycle, on_runtime=_twin_watchers(args, ros))
+    hooks = MissionHooks(on_cycle=recorder.on_cycle,
+                         on_runtime=recorder.on_runtime(_twin_watchers(args, ros)))  # fmt: skip
     link = ros.link if ros is not None else None
     try:
         rep = run_mission(
