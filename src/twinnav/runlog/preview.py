@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from twinnav.io import atomic_write
 from twinnav.runlog.reader import read_log
 
 MODE_COLOURS = {
@@ -196,8 +197,6 @@ def render_preview(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from twinnav.io import atomic_write
 
     topics = collect(path)
     if not topics:
