@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import twinnav.agent.train as train_mod
 from twinnav.agent.checkpoint import checkpoint_folders, load_checkpoint, load_policy
@@ -32,6 +33,7 @@ EASY = dict(
 )
 
 
+@pytest.mark.timeout(900)  # a minute alone; several on a machine shared with other jobs
 def test_it_learns_the_easy_room(tmp_path):
     """A fixed budget of 300 episodes (not wall time, so the run is reproducible).
 
