@@ -54,7 +54,8 @@ class RetrainEnd(enum.StrEnum):
 
     ALREADY_WORKS = "already works"  # the policy reached the goal from the halt as it was
     VALIDATED = "validated"
-    BUDGET = "budget exhausted"
+    BUDGET = "budget exhausted"  # its updates or experience ran out
+    WALL_CAP = "wall-clock cap"  # the outer safety cap on wall time bit first
     CONTACT = "contact in the twin"  # deeper inside an obstacle than the escape band
     ABORTED = "aborted"  # an emergency stop during the retraining
 
@@ -70,6 +71,7 @@ class Link(enum.StrEnum):
 
 class Mode(enum.StrEnum):
     AUTONOMOUS = "AUTONOMOUS"  # the policy drives; every action checked in the twin first
+    WAITING = "WAITING"  # held at zero velocity while a tracked mover passes; no retraining
     HALTED = "HALTED"  # the physical robot is held at zero velocity
     RETRAINING = "RETRAINING"  # the model learns in the twin from the current snapshot
     HUMAN = "HUMAN"  # retraining, with a human steering the virtual robot

@@ -58,8 +58,7 @@ def test_clearance_matches_the_scalar_geometry():
     pts = rng.uniform((0.0, 0.0), (W, H), size=(500, 2))
     got = clearance(pts[:, 0], pts[:, 1], W, H, obstacles)
     want = [
-        min(x, W - x, y, H - y, *(surface_distance(o, x, y) for o in obstacles))
-        for x, y in pts
+        min(x, W - x, y, H - y, *(surface_distance(o, x, y) for o in obstacles)) for x, y in pts
     ]
     np.testing.assert_allclose(got, want, atol=1e-12)
 

@@ -21,10 +21,11 @@ MODEL_HELP = "policy file or run folder (default: the shipped model)"
 
 
 def _retrain_seconds(s, default: float | None) -> None:
-    shown = f"{default:g} s" if default else "60 s"
+    shown = f"{default:g} s" if default else "300 s"
     s.add_argument(
         "--retrain-seconds", type=v.seconds, default=default,
-        help=f"wall-time budget of one retraining (default {shown})",
+        help=f"wall-clock safety cap of one retraining (default {shown}); its budget counts "
+        "updates, not seconds, so seeded runs end the same on any machine",
     )  # fmt: skip
 
 

@@ -87,6 +87,9 @@ class MissionReport:
     trajectory: list
     transitions: list
     max_pose_error_m: float = float("nan")  # [m] the pose driven on vs the truth (sim robots)
+    waiting_time_s: float = 0.0  # [s] held in WAITING for movers to pass (not travel time)
+    waits: int = 0  # waits begun ...
+    waits_resolved: int = 0  # ... and those that ended with the way clear, without retraining
 
     def summary(self) -> str:
         pose = (
@@ -97,10 +100,14 @@ class MissionReport:
         lines = [
             f"{self.scenario} / {self.method} / reality {self.reality} / seed {self.seed}: "
             f"{str(self.outcome).upper()}",
-            f"  travel time {self.travel_time_s:.1f} s, mission time {self.mission_time_s:.1f} s "
+            f"  travel time {self.travel_time_s:.1f} s, waiting time {self.waiting_time_s:.1f} s, "
+            f"mission time {self.mission_time_s:.1f} s "
             f"({self.steps} control steps), min clearance {self.min_clearance_m:.2f} m, "
             f"physical collisions {self.physical_collisions}" + pose,
         ]
+        if self.waits:
+            lines.append(f"  waited for movers {self.waits} times, {self.waits_resolved} "
+                         "resolved without retraining")  # fmt: skip
         for k, r in enumerate(self.retrainings):
             lines.append(
                 f"  retraining {k + 1} at t={r['time_s']:.1f} s ({r['reason']}): "
@@ -221,6 +228,9 @@ def _report(sc: Scenario, method, reality, seed, res: MissionResult, forgetting)
         trajectory=res.trajectory,
         transitions=res.transitions,
         max_pose_error_m=res.max_pose_error_m,
+        waiting_time_s=res.waiting_time_s,
+        waits=res.waits,
+        waits_resolved=res.waits_resolved,
     )
 
 
@@ -248,15 +258,24 @@ def _block(rs: list[MissionReport]) -> dict:
         "timeout_rate": rate(n - counts[SUCCESS] - counts[COLLISION]),
         "mean_travel_time_s": _mean([r.travel_time_s for r in succ]),
         "mean_mission_time_s": _mean([r.mission_time_s for r in succ]),
+        "mean_waiting_time_s": _mean([r.waiting_time_s for r in succ]),
+        "waits": sum(r.waits for r in rs),
+        "waits_resolved": sum(r.waits_resolved for r in rs),  # retrainings a wait avoided
         "retrainings": len(retr),
         "mean_retrain_time_s": _mean([x["seconds"] for x in retr]),
         "physical_collisions": sum(r.physical_collisions for r in rs),
         "min_clearance_m": float(np.nanmin([r.min_clearance_m for r in rs])) if rs else None,
         "human_steps": sum(r.human_steps for r in rs),
         "human_steps_per_retraining": [x["human_steps"] for x in retr],
+        "median_human_steps": _median([x["human_steps"] for x in retr if x["episodes"] > 0]),
+        "retrainings_wall_capped": sum(bool(x.get("wall_capped")) for x in retr),
         "outcomes": dict(counts),
     }
 
 
 def _mean(values: list) -> float | None:
     return float(np.mean(values)) if values else None
+
+
+def _median(values: list) -> float | None:
+    return float(np.median(values)) if values else None

@@ -92,7 +92,8 @@ def run(
     out = check_inputs(out, model, reality, scenarios, force)
     out.mkdir(parents=True, exist_ok=True)
     seeds = seeds or (1 if quick else 3)
-    retrain_seconds = retrain_seconds or (20.0 if quick else 60.0)
+    # the budget counts updates (the same on any machine); this is only the wall-clock cap
+    retrain_seconds = retrain_seconds or RetrainSettings().max_seconds
     workers = workers or max(1, len(os.sched_getaffinity(0)))
     jobs = [(sc, m, s, reality) for s in range(seeds) for sc in scenarios for m in METHODS]
     log(

@@ -1,8 +1,10 @@
 """The twin's operating modes as an explicit state machine, every transition logged.
 
 AUTONOMOUS -> HALTED -> RETRAINING -> AUTONOMOUS is the paper's loop (TD3DT); HUMAN is the part of
-RETRAINING in which a human steers the virtual robot (the physical robot stays halted). Any mode
-can go to HALTED (a risk, stale data, an emergency stop) and DONE ends a mission.
+RETRAINING in which a human steers the virtual robot (the physical robot stays halted). WAITING
+lies between AUTONOMOUS and HALTED: the robot holds still while a tracked mover passes, and goes
+back to AUTONOMOUS without retraining (or on to HALTED when the wait does not resolve itself).
+Any mode can go to HALTED (a risk, stale data, an emergency stop) and DONE ends a mission.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ __all__ = ["ALLOWED", "IllegalTransition", "Mode", "ModeMachine", "Transition"]
 
 
 ALLOWED = {
-    Mode.AUTONOMOUS: {Mode.HALTED, Mode.DONE},
-    Mode.HALTED: {Mode.RETRAINING, Mode.AUTONOMOUS, Mode.DONE, Mode.HALTED},
+    Mode.AUTONOMOUS: {Mode.WAITING, Mode.HALTED, Mode.DONE},
+    Mode.WAITING: {Mode.AUTONOMOUS, Mode.HALTED, Mode.DONE},
+    Mode.HALTED: {Mode.RETRAINING, Mode.AUTONOMOUS, Mode.WAITING, Mode.DONE, Mode.HALTED},
     Mode.RETRAINING: {Mode.HUMAN, Mode.AUTONOMOUS, Mode.HALTED, Mode.DONE},
     Mode.HUMAN: {Mode.RETRAINING, Mode.AUTONOMOUS, Mode.HALTED, Mode.DONE},
     Mode.DONE: set(),

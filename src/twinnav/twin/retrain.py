@@ -2,8 +2,11 @@
 
 :class:`Retrainer` runs ``worlds`` parallel episodes from the twin's snapshot at the halt, keeps
 learning with the pre-training buffers, and stops at the first deterministic validation rollout
-that reaches the goal, or when its budget of wall time and experience runs out. A human drives a
-world of their own beside them; their transitions become demonstrations. docs/ARCHITECTURE.md
+that reaches the goal, or when its budget of updates and experience runs out. The budget counts
+no clock, so a seeded retraining ends the same on an idle and a loaded machine; wall time is
+only an outer safety cap (``max_seconds``), reported (``RetrainEnd.WALL_CAP``) when it bites.
+A human drives a world of their own beside them; their transitions become demonstrations.
+docs/ARCHITECTURE.md
 ("How retraining works") explains the schedule and how the demonstrations are used.
 """
 
@@ -41,7 +44,8 @@ class HumanInput(Protocol):
 class RetrainSettings:
     worlds: int = 8  # parallel episodes from the snapshot
     max_episodes: int = 400  # experience budget, in full-length episodes of all agent worlds
-    max_seconds: float = 60.0  # [s] wall clock
+    max_updates: int = 4000  # gradient updates: the budget (no clock: the same on any machine)
+    max_seconds: float = 300.0  # [s] wall clock: only an outer safety cap, reported if it bites
     episode_steps: int = 250  # steps per retraining episode (25 s of robot time)
     noise: float = 0.3  # exploration std in action units
     utd: float = 0.5  # gradient updates per environment step
@@ -72,6 +76,7 @@ class RetrainResult:
     imitation_gap_before: float | None = None
     imitation_gap_after: float | None = None
     end: RetrainEnd = RetrainEnd.BUDGET  # how it ended (``reason`` says it in words)
+    wall_capped: bool = False  # the wall-clock safety cap ended it, not the budget
 
 
 @dataclass
@@ -198,14 +203,20 @@ class Retrainer:
             stop = abort() if abort is not None else None
             if stop:
                 return self._result(st, False, f"aborted: {stop}", RetrainEnd.ABORTED)
-            if (
-                st.experience >= st.budget
-                or time.perf_counter() - st.t0 > self.settings.max_seconds
-            ):
+            spent = self.budget_spent(st)
+            capped = not spent and time.perf_counter() - st.t0 > self.settings.max_seconds
+            if spent or capped:
                 ok, st.vsteps = self.validate(source, st.snap)
                 if ok:
                     return self._result(st, True, "validated", RetrainEnd.VALIDATED)
+                if capped:
+                    reason = f"wall-clock cap of {self.settings.max_seconds:g} s"
+                    return self._result(st, False, reason, RetrainEnd.WALL_CAP)
                 return self._result(st, False, "budget exhausted", RetrainEnd.BUDGET)
+
+    def budget_spent(self, st: EpisodeState) -> bool:
+        """The budget decision: updates and experience only, never a clock."""
+        return st.experience >= st.budget or st.updates >= self.settings.max_updates
 
     # -- the steps of a run -----------------------------------------------------------------
 
@@ -354,7 +365,7 @@ class Retrainer:
             successes=sum(e["outcome"] == "success" for e in st.per_episode),
             seconds=time.perf_counter() - st.t0,
             updates=st.updates,
-            budget_used=st.experience / st.budget if st.budget else 1.0,
+            budget_used=self._budget_used(st),
         )
         return status
 
@@ -377,9 +388,15 @@ class Retrainer:
             gap_after = float(np.linalg.norm(self.agent.act(states) - human_a, axis=1).mean())
         return RetrainResult(ok, st.episodes, st.updates, time.perf_counter() - st.t0,
                              st.human_total, st.vsteps, reason, st.per_episode, gap_before,
-                             gap_after, end)  # fmt: skip
+                             gap_after, end, end == RetrainEnd.WALL_CAP)  # fmt: skip
 
     # -- helpers ------------------------------------------------------------------------------
+
+    def _budget_used(self, st: EpisodeState) -> float:
+        """The share of the budget spent: the larger of experience and updates."""
+        exp = st.experience / st.budget if st.budget else 1.0
+        upd = st.updates / self.settings.max_updates if self.settings.max_updates > 0 else 1.0
+        return min(1.0, max(exp, upd))
 
     def _threshold(self, clearance: float, config) -> float | None:
         """The collision threshold of rollouts from a state with this clearance (None: none)."""

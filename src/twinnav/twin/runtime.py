@@ -30,6 +30,7 @@ from twinnav.twin.policy import NumpyActor
 from twinnav.twin.retrain import HumanInput, Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetyCheck, SafetySettings, Verdict
 from twinnav.twin.tracking import Tracker
+from twinnav.twin.waiting import Waiter, WaitSettings
 from twinnav.twin.watchdog import DataWatch, Problem, WatchSettings
 from twinnav.types import Link, Mode, Outcome, RetrainEnd, Risk
 
@@ -48,14 +49,15 @@ class TwinSettings:
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
     watch: WatchSettings = field(default_factory=WatchSettings)  # stale, lost, jumps
+    wait: WaitSettings = field(default_factory=WaitSettings)  # hold for passing movers
 
 
 @dataclass
 class MissionResult:
     outcome: Outcome
     steps: int  # physical control steps driven
-    travel_time_s: float  # steps * dt
-    mission_time_s: float  # travel plus halted (retraining) time
+    travel_time_s: float  # driving steps * dt (waiting steps not included)
+    mission_time_s: float  # travel plus waiting plus halted (retraining) time
     retrainings: list[dict]
     min_clearance_m: float  # true clearance where known, else the twin's
     physical_collisions: int
@@ -65,6 +67,9 @@ class MissionResult:
     max_pose_error_m: float = float("nan")  # [m] pose the twin drove on vs the truth, if known
     events: list[dict] = field(default_factory=list)  # what was said: time_s, kind, message
     error: str | None = None  # the traceback, when the outcome is ERROR
+    waiting_time_s: float = 0.0  # [s] held in WAITING for movers to pass
+    waits: int = 0  # waits begun ...
+    waits_resolved: int = 0  # ... and those that ended with the way clear (no retraining)
 
 
 def observation_from_scan(scan: Scan, odom: Odometry, goal, prev_action, cfg: NavConfig):
@@ -108,6 +113,7 @@ class _MissionLog:
     pose_err: float = 0.0
     collisions: int = 0
     error: str | None = None
+    waiting_steps: int = 0  # control steps held in WAITING
 
 
 class TwinRuntime:
@@ -140,6 +146,7 @@ class TwinRuntime:
         self.perception = Perception(width, height)
         self.tracker = Tracker()
         self.safety = SafetyCheck(st.safety)
+        self.waiter = Waiter(st.wait, st.safety)
         self.modes = ModeMachine(Mode.AUTONOMOUS)
         self.human = human if st.method == "hitl" else None
         self.retrainer = self._retrainer(agent, buffers, seed) if st.method != "td3" else None
@@ -225,7 +232,24 @@ class TwinRuntime:
         self.robot.stop()
         self.command = (0.0, 0.0)
         self.watch.commanded(0.0)
+        self.waiter.end(self.clock, resolved=False)
         self.modes.to(Mode.HALTED, self.clock, reason)
+
+    def _hold(self, reason: str, twist: tuple[float, float]) -> None:
+        """WAITING: zero velocity (or a slow back-off the look-ahead passed) while a mover
+        passes; the policy's look-ahead is re-checked every cycle."""
+        v, om = twist
+        if v == 0.0 and om == 0.0:
+            self.robot.stop()
+        else:
+            self.robot.send_velocity(v, om)
+        self.command = (v, om)
+        self.watch.commanded(v)
+        self.prev_action = self.nav.twist_to_action(v, om).astype(np.float64)
+        if self.modes.mode != Mode.WAITING:
+            self.modes.to(Mode.WAITING, self.clock, reason)
+            self._event(Mode.WAITING, f"{reason}: holding still (at most "
+                                      f"{self.settings.wait.timeout_s:g} s)")  # fmt: skip
 
     def _cycle(self):
         if self.estopped is not None:
@@ -275,16 +299,29 @@ class TwinRuntime:
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt)
         self.last_verdict = verdict
         if verdict.risk is None:
-            if self.modes.mode == Mode.HALTED:
+            if self.modes.mode == Mode.WAITING:
+                waited = self.waiter.end(self.clock, resolved=True)
+                self.modes.to(Mode.AUTONOMOUS, self.clock, f"the way is clear after {waited:.1f} s")
+                self._event(Mode.AUTONOMOUS, f"the way is clear after waiting {waited:.1f} s: "
+                                             "resuming, no retraining")  # fmt: skip
+                self.safety.reset_progress(self.clock, self.twin.goal_distance)
+            elif self.modes.mode == Mode.HALTED:
                 self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
                 self.safety.reset_progress(self.clock, self.twin.goal_distance)
             return self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
-        self._halt(verdict.risk)
+        wait = self.waiter.judge(self.twin, verdict, self._policy, self.clock, dt)
+        if wait.wait:
+            return self._hold(wait.reason, wait.twist)
+        reason = verdict.risk
+        if self.waiter.waiting:
+            reason = f"{wait.reason} ({verdict.risk})"
+            self._event(Mode.HALTED, f"{reason}: halted, retraining")
+        self._halt(reason)
         st = self.settings
         learned = sum(1 for r in self.retrainings if r["episodes"] > 0)
         if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
             return Outcome.OPERATOR_NEEDED
-        return _Retrain(verdict.risk)
+        return _Retrain(reason)
 
     def _forward(self, action: np.ndarray) -> Outcome | None:
         """Send the action's twist; a non-finite one halts the robot for an operator (a policy
@@ -364,10 +401,12 @@ class TwinRuntime:
         self.modes.to(Mode.DONE, self.clock, outcome)
         st = self.settings
         return MissionResult(
-            outcome, log.steps, log.steps * st.control_dt, self.clock, self.retrainings,
+            outcome, log.steps, (log.steps - log.waiting_steps) * st.control_dt, self.clock,
+            self.retrainings,
             log.min_clear, log.collisions, sum(r["human_steps"] for r in self.retrainings),
             list(self.modes.log), log.trajectory,
             log.pose_err if truth is not None else float("nan"), list(self.events), log.error,
+            log.waiting_steps * st.control_dt, self.waiter.waits, self.waiter.resolved,
         )  # fmt: skip
 
     def _iteration(self, log: _MissionLog, truth: GroundTruth | None) -> Outcome | None:
@@ -389,6 +428,7 @@ class TwinRuntime:
         elif st.realtime:
             time.sleep(max(0.0, st.control_dt - (time.perf_counter() - t_cycle)))
         log.steps += 1
+        log.waiting_steps += self.modes.mode == Mode.WAITING
         self.clock += st.control_dt
         if truth is not None:
             t = truth.truth()
@@ -436,4 +476,5 @@ def _record(t_halt: float, reason: str, seconds: float, result) -> dict:
         "episode_returns": [round(e["return"], 2) for e in result.per_episode],
         "imitation_gap_before": result.imitation_gap_before,
         "imitation_gap_after": result.imitation_gap_after,
+        "wall_capped": result.wall_capped,  # the wall-clock safety cap ended it, not the budget
     }

@@ -1,0 +1,169 @@
+"""WAITING: hold still while a tracked mover passes, instead of retraining against it.
+
+A person crossing in front trips the look-ahead, but there is nothing to learn there: the right
+answer is to let them pass (as Nav2's collision monitor stops and resumes when its zone clears).
+:class:`Waiter` decides, for a risk the safety check found, whether the robot may wait:
+
+* the risk is a predicted collision or a clearance under the threshold (never no-progress or
+  stale data), and it comes only from tracked moving obstacles: the same look-ahead in the twin
+  with the movers removed is safe, and so is the clearance there (a static risk never waits);
+* holding still is safe: a zero-velocity rollout with the movers advancing at their tracked
+  velocities keeps the look-ahead's clearance floor over ``hold_horizon_s`` (3 s, twice the
+  look-ahead's: the movers' predicted paths must clear the robot's within a few seconds; a
+  walker coming straight at the robot does not, and halts it at once) -- or, where it does not
+  (a walker passing close to where the robot stopped), backing off slowly does: the robot yields,
+  straight back at ``yield_speeds``, each tried under the same look-ahead as the policy's action;
+* the wait has lasted less than ``timeout_s``, and the mover that causes it still moves (a
+  tracked speed of at least ``stopped_speed``: one that stands in the way will not clear it).
+
+The runtime re-checks the policy's look-ahead every cycle while WAITING and resumes AUTONOMOUS
+the first time it is safe; when :meth:`Waiter.judge` says no more, it halts and retrains. The
+waiting time counts apart from the travel time in the mission report.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from twinnav.envs.core import NavCore
+from twinnav.sim.layout import Layout
+from twinnav.twin.safety import SafetySettings, Verdict, lookahead
+from twinnav.types import Risk
+
+WAITABLE = (Risk.PREDICTED_COLLISION, Risk.CLEARANCE)
+
+
+@dataclass
+class WaitSettings:
+    enabled: bool = True
+    timeout_s: float = 6.0  # [s] a wait longer than this halts and retrains
+    stopped_speed: float = 0.1  # [m/s] a causing mover slower than this stands in the way
+    reach_m: float = 0.3  # [m] beyond the clearance threshold: a mover this near the way causes
+    hold_horizon_s: float = 3.0  # [s] a hold must keep the floor this long (>= the look-ahead)
+    yield_speeds: tuple[float, ...] = (0.0, -0.2, -0.4)  # [m/s] holds tried in turn (0: stand)
+
+
+@dataclass(frozen=True)
+class WaitDecision:
+    wait: bool
+    reason: str  # why it waits, or why it may not (in words, for the mode change and the log)
+    twist: tuple[float, float] = (0.0, 0.0)  # (v [m/s], omega [rad/s]) held while waiting
+
+
+class Waiter:
+    """Judges risks for WAITING and keeps the mission's waiting time (``total_s``, ``waits``)."""
+
+    def __init__(self, settings: WaitSettings | None = None, safety: SafetySettings | None = None):
+        self.settings = settings or WaitSettings()
+        self.safety = safety or SafetySettings()
+        self.since: float | None = None  # mission time the present wait began, None if none
+        self.total_s = 0.0  # [s] time spent waiting this mission
+        self.waits = 0  # waits begun
+        self.resolved = 0  # waits that ended with the policy's look-ahead safe again
+        self._scratch: NavCore | None = None
+        self._length = 0.0  # [s] of the present wait, at the last judgement
+
+    @property
+    def waiting(self) -> bool:
+        return self.since is not None
+
+    def tick(self, dt: float) -> None:
+        """One control cycle spent waiting."""
+        if self.since is not None:
+            self.total_s += dt
+
+    def end(self, now: float, resolved: bool) -> float:
+        """The wait is over (resolved: the look-ahead is safe again); its length [s]."""
+        if self.since is None:
+            return 0.0
+        length, self.since = now - self.since, None
+        self.resolved += int(resolved)
+        return length
+
+    def judge(self, twin, verdict: Verdict, policy, now: float, dt: float) -> WaitDecision:
+        """May the robot hold still for this risk (``verdict`` of the policy's look-ahead)?"""
+        s = self.settings
+        if not s.enabled or verdict.kind not in WAITABLE or not twin.moving:
+            return WaitDecision(False, "not a risk from movers")
+        if self.since is not None:
+            self._length = now - self.since
+            if self._length >= s.timeout_s:
+                return WaitDecision(False, f"waited {self._length:.1f} s: the way is not clear")
+        steps = max(1, int(round(self.safety.horizon_s / dt)))
+        if not self._safe_without_movers(twin, policy, steps):
+            return WaitDecision(False, "the risk is not only from movers")
+        causes = self._causes(twin, verdict)
+        if causes and all(m.speed < s.stopped_speed for m in causes):
+            return WaitDecision(False, "a mover stopped in the way")
+        hold = max(self.safety.horizon_s, s.hold_horizon_s)
+        twist = self._safe_hold(twin.core, max(steps, int(round(hold / dt))))
+        if twist is None:
+            return WaitDecision(False, "holding still is not safe either")
+        if self.since is None:
+            self.since, self._length = now, 0.0
+            self.waits += 1
+        how = "waiting" if twist[0] == 0.0 else f"yielding (backing off at {-twist[0]:g} m/s)"
+        return WaitDecision(True, f"{how} for a mover to pass ({verdict.risk})", twist)
+
+    # -- the checks ------------------------------------------------------------------------------
+
+    def _safe_without_movers(self, twin, policy, steps: int) -> bool:
+        """The policy's look-ahead and the clearance rule in the twin with its movers removed."""
+        core = self._static_world(twin)
+        clear = float(core.clearance[0])
+        if clear < self.safety.retrain_clearance:
+            return False
+        sf = self.safety
+        return lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is None
+
+    def _safe_hold(self, core: NavCore, steps: int) -> tuple[float, float] | None:
+        """The first of the holds whose rollout keeps the floor, as a twist; None if none."""
+        sf = self.safety
+        for v in self.settings.yield_speeds:
+            v = max(float(v), core.config.v_min)
+            if lookahead(core, _constant(core, v), steps, sf.margin, sf.escape_band).risk is None:
+                return (v, 0.0)
+        return None
+
+    def _static_world(self, twin) -> NavCore:
+        src = twin.core
+        if self._scratch is None or self._scratch.config is not src.config:
+            self._scratch = NavCore(src.scenarios[0], 1, src.config)
+            x, y, yaw = (float(v) for v in src.poses[0])
+            gx, gy = (float(v) for v in src.goals[0])
+            self._scratch.reset(0, Layout((), (), (), (x, y, yaw), (gx, gy)))
+        core = self._scratch
+        core.world.arena[0] = src.world.arena[0]
+        core.world.set_dynamic(0, (), seed=0)
+        core.world.set_static(0, twin.circles, twin.boxes)
+        core.set_pose(0, *(float(v) for v in src.poses[0]))
+        core.set_goal(0, *(float(v) for v in src.goals[0]))
+        core.prev_action[0] = src.prev_action[0]
+        core.steps[0] = 0
+        core.refresh(0)
+        return core
+
+    def _causes(self, twin, verdict: Verdict) -> list:
+        """The movers near enough to the robot's look-ahead path to cause its risk."""
+        pose = twin.core.poses[0]
+        points = np.array([(float(pose[0]), float(pose[1]))] + list(verdict.path))
+        near = self.safety.retrain_clearance + self.settings.reach_m
+        out = []
+        for m in twin.moving:
+            reach = near + m.speed * self.safety.horizon_s
+            d = np.hypot(points[:, 0] - m.x, points[:, 1] - m.y).min() - m.radius
+            if d < reach:
+                out.append(m)
+        return out
+
+
+def _constant(core: NavCore, v: float):
+    """A policy that drives straight at ``v`` [m/s] (0: holds the robot still)."""
+    action = np.asarray(core.config.twist_to_action(v, 0.0), dtype=np.float64)
+
+    def policy(obs):
+        return action
+
+    return policy

@@ -1,0 +1,166 @@
+"""WAITING: a robot holds still for a walker that passes, and retrains only when the wait does
+not resolve itself. Real twin missions with the shipped model and scripted walkers
+(``MovingCircle`` paths in the simulated physical world), plus the judgement on its own."""
+
+import pytest
+
+from twinnav.envs.config import NavConfig
+from twinnav.robots.base import Odometry
+from twinnav.sim.scenario import Box, MovingCircle, Scenario
+from twinnav.twin.mirror import VirtualTwin
+from twinnav.twin.modes import IllegalTransition, ModeMachine
+from twinnav.twin.retrain import RetrainSettings
+from twinnav.twin.runtime import TwinSettings
+from twinnav.twin.safety import SafetyCheck
+from twinnav.twin.waiting import Waiter
+from twinnav.types import Mode, Outcome, Risk
+
+ROBOT, GOAL = (1.5, 4.0, 0.0), (10.5, 4.0)
+
+
+def _scene(name: str, walker: MovingCircle, obstacles=()) -> Scenario:
+    return Scenario(name, 12.0, 8.0, ROBOT, GOAL, tuple(obstacles), (walker,), max_steps=300)
+
+
+# a walker crossing the robot's way 4 m ahead, timed to meet it (ping-pong path, 0.5 m/s)
+CROSSING = MovingCircle(0.3, 0.5, 5.5, 7.5, ((5.5, 7.5), (5.5, 0.5)), False)
+# a walker coming the other way, passing 1.7 m to the side of the robot's way
+HEAD_ON = MovingCircle(0.3, 0.5, 10.0, 5.7, ((10.0, 5.7), (1.0, 5.7)), False)
+
+
+@pytest.fixture(scope="module")
+def pre():
+    from twinnav.experiments.missions import load_pretrained
+
+    return load_pretrained()
+
+
+def _modes(rep) -> list[str]:
+    return [str(t.target) for t in rep.transitions]
+
+
+def test_waiting_lies_between_autonomous_and_halted():
+    m = ModeMachine(Mode.AUTONOMOUS)
+    m.to(Mode.WAITING, 1.0, "a walker crosses")
+    m.to(Mode.AUTONOMOUS, 2.0, "clear")
+    m.to(Mode.WAITING, 3.0, "again")
+    m.to(Mode.HALTED, 9.0, "waited too long")
+    m.to(Mode.RETRAINING, 9.0, "retrain")
+    with pytest.raises(IllegalTransition):
+        m.to(Mode.WAITING, 10.0, "not from retraining")
+
+
+def _twin_with(circles=(), boxes=(), moving=(), pose=(3.0, 4.0, 0.0)) -> VirtualTwin:
+    class T:  # a track as the tracker hands it to the mirror
+        def __init__(self, **kw):
+            self.__dict__.update(kw)
+
+    tracks = [T(x=c[0], y=c[1], radius=c[2], kind="circle", is_moving=False) for c in circles]
+    tracks += [T(x=b.x, y=b.y, length=b.length, width=b.width, yaw=b.yaw, kind="box",
+                 is_moving=False, radius=0.5) for b in boxes]  # fmt: skip
+    tracks += [T(x=x, y=y, vx=vx, vy=vy, radius=0.3, kind="circle", is_moving=True)
+               for x, y, vx, vy in moving]  # fmt: skip
+    twin = VirtualTwin(12.0, 8.0, GOAL, NavConfig())
+    twin.mirror(tracks, Odometry(0.0, *pose, 0.0, 0.0))
+    return twin
+
+
+class Straight:
+    """A policy that drives straight ahead at 0.8 m/s."""
+
+    def __call__(self, obs):
+        return NavConfig().twist_to_action(0.8, 0.0)
+
+
+def test_a_static_risk_never_waits_even_with_a_walker_about():
+    twin = _twin_with(boxes=[Box(5.0, 4.0, 0.4, 3.0, 0.0)], moving=[(8.0, 1.0, 0.0, 0.5)])
+    check, waiter = SafetyCheck(), Waiter()
+    verdict = check.check(twin.core, Straight(), 0.0, 0.1)
+    assert verdict.kind == Risk.PREDICTED_COLLISION
+    decision = waiter.judge(twin, verdict, Straight(), 0.0, 0.1)
+    assert not decision.wait and "not only from movers" in decision.reason
+
+
+def test_a_walker_crossing_ahead_is_waited_for_and_one_standing_in_the_way_is_not():
+    check, waiter = SafetyCheck(), Waiter()
+    crossing = _twin_with(moving=[(4.8, 5.5, 0.0, -0.6)])
+    verdict = check.check(crossing.core, Straight(), 0.0, 0.1)
+    assert verdict.risk is not None
+    assert waiter.judge(crossing, verdict, Straight(), 0.0, 0.1).wait
+    waiter = Waiter()
+    standing = _twin_with(moving=[(4.9, 4.0, 0.02, 0.0)])
+    verdict = check.check(standing.core, Straight(), 0.0, 0.1)
+    decision = waiter.judge(standing, verdict, Straight(), 0.0, 0.1)
+    assert not decision.wait and "stopped in the way" in decision.reason
+
+
+def test_a_wait_that_outlasts_its_timeout_ends():
+    check, waiter = SafetyCheck(), Waiter()
+    twin = _twin_with(moving=[(4.8, 5.5, 0.0, -0.6)])
+    verdict = check.check(twin.core, Straight(), 0.0, 0.1)
+    assert waiter.judge(twin, verdict, Straight(), 0.0, 0.1).wait
+    late = waiter.judge(twin, verdict, Straight(), waiter.settings.timeout_s + 0.1, 0.1)
+    assert not late.wait and "waited" in late.reason
+
+
+def test_a_walker_crossing_in_front_is_waited_for_without_retraining(pre):
+    from twinnav.experiments.missions import run_mission
+
+    rep = run_mission(_scene("crossing", CROSSING), "td3dt", pre, reality="default", seed=0)
+    assert rep.outcome == Outcome.SUCCESS
+    assert rep.physical_collisions == 0
+    assert Mode.WAITING in _modes(rep)
+    assert rep.retrainings == []  # the wait resolved itself
+    assert rep.waiting_time_s > 0.0
+    assert rep.mission_time_s >= rep.travel_time_s + rep.waiting_time_s - 1e-9
+    assert "waiting" in rep.summary()
+
+
+def test_a_walker_coming_the_other_way_is_passed_without_collision(pre):
+    from twinnav.experiments.missions import run_mission
+
+    rep = run_mission(_scene("head-on", HEAD_ON), "td3dt", pre, reality="default", seed=0)
+    assert rep.outcome == Outcome.SUCCESS
+    assert rep.physical_collisions == 0
+    assert all(r["episodes"] == 0 for r in rep.retrainings)  # nothing had to be learnt
+
+
+def _waits(rep) -> list[float]:
+    """How long each WAITING lasted [s], from the mode transitions."""
+    ts = rep.transitions
+    return [
+        b.time - a.time for a, b in zip(ts[:-1], ts[1:], strict=True) if a.target == Mode.WAITING
+    ]
+
+
+def test_a_wait_that_does_not_resolve_in_time_halts_and_retrains(pre):
+    from twinnav.experiments.missions import run_mission
+    from twinnav.twin.waiting import WaitSettings
+
+    # the walker needs about 1.6 s to pass: a 0.5 s timeout runs out first
+    st = TwinSettings(wait=WaitSettings(timeout_s=0.5), max_retrainings=1,
+                      retrain=RetrainSettings(max_updates=40, worlds=2))  # fmt: skip
+    rep = run_mission(_scene("crossing", CROSSING), "td3dt", pre, reality="default", seed=0,
+                      settings=st)  # fmt: skip
+    modes = _modes(rep)
+    k = modes.index(Mode.WAITING)
+    assert modes[k + 1] == Mode.HALTED and "waited" in rep.transitions[k + 1].reason
+    assert modes[k + 2] == Mode.RETRAINING and rep.retrainings
+    assert rep.physical_collisions == 0
+
+
+def test_a_walker_that_stops_in_the_way_is_not_waited_for_beyond_the_timeout(pre):
+    from twinnav.experiments.missions import MissionHooks, run_mission
+
+    def stop_the_walker(rt, verdict):  # the scripted walker halts on the robot's way
+        world = rt.robot.true_world.world
+        if world.circles[0, world.dyn_first[0], 1] < 4.4:
+            world.speed[0, 0] = 0.0
+
+    st = TwinSettings(retrain=RetrainSettings(max_updates=400, worlds=4), max_retrainings=2)
+    rep = run_mission(_scene("stopper", CROSSING), "td3dt", pre, reality="default", seed=0,
+                      settings=st, hooks=MissionHooks(on_cycle=stop_the_walker))  # fmt: skip
+    assert rep.physical_collisions == 0
+    assert Mode.WAITING in _modes(rep)
+    assert max(_waits(rep)) <= st.wait.timeout_s + 0.2  # halted, retrained or went round it
+    assert rep.waiting_time_s <= rep.waits * (st.wait.timeout_s + 0.2)
