@@ -6,8 +6,7 @@ that reaches the goal, or when its budget of updates and experience runs out. Th
 no clock, so a seeded retraining ends the same on an idle and a loaded machine; wall time is
 only an outer safety cap (``max_seconds``), reported (``RetrainEnd.WALL_CAP``) when it bites.
 A human drives a world of their own beside them; their transitions become demonstrations.
-docs/ARCHITECTURE.md
-("How retraining works") explains the schedule and how the demonstrations are used.
+docs/ARCHITECTURE.md ("How retraining works") explains the schedule and how the demonstrations are used.
 """
 
 from __future__ import annotations
