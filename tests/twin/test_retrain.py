@@ -120,7 +120,8 @@ def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_v
     # 60 agent episodes of at most 20 steps in 2 worlds take >= 30 steps: the human's one
     # episode (<= 20 steps) ends before; the wall-clock budget is out of the way
     settings = RetrainSettings(max_episodes=60, max_seconds=600, worlds=2, episode_steps=20,
-                               human_episodes=1, validate_every=1000, validate_steps=0)  # fmt: skip
+                               human_episodes=1, validate_every=1000, validate_steps=0,
+                               hand_back_every=0)  # fmt: skip
     sampler, replay, priority = rehearsal_buffers(agent, NavConfig(), steps=500)
     r = Retrainer(agent, sampler, replay, priority, settings=settings)
     rows, validations = _record_steps_and_validations(r)

@@ -154,6 +154,8 @@ def _driver(mode: Mode, human_engaged: bool) -> str:
         return "human" if human_engaged else "agent (retraining)"
     if mode == Mode.AUTONOMOUS:
         return "agent"
+    if mode == Mode.WAITING:
+        return "agent (waiting for a mover to pass)"
     return "nobody (halted)"
 
 
@@ -199,6 +201,7 @@ def _human_block(runtime, human, teleop) -> dict | None:
         "enabled": bool(teleop is not None and teleop.enabled),
         "engaged": bool(teleop is not None and teleop.engaged),
         "steps": int(steps),
+        "can_hand_back": bool(teleop is not None and teleop.can_hand_back),
     }
 
 

@@ -10,6 +10,7 @@ from twinnav.twin.modes import Mode
 
 MODE_COLOURS = {
     Mode.AUTONOMOUS: (30, 110, 40),
+    Mode.WAITING: (40, 100, 180),
     Mode.HALTED: (200, 40, 30),
     Mode.RETRAINING: (200, 120, 0),
     Mode.HUMAN: (120, 40, 180),

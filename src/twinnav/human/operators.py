@@ -33,7 +33,7 @@ class ScriptedHuman:
 
     realtime = False  # acts on the retraining's own clock
 
-    def __init__(self, arena_w: float, arena_h: float, *, assist_steps: int = 30,
+    def __init__(self, arena_w: float, arena_h: float, *, assist_steps: int = 150,
                  reaction_delay: float = 0.3, seed: int = 0):  # fmt: skip
         self._now = 0.0
         self.teleop = TeleopState(clock=lambda: self._now)
@@ -56,6 +56,10 @@ class ScriptedHuman:
             self._episode = status.get("episode")
             self.operator.reset()
             self.teleop.hand_back()
+        if "can_hand_back" in status:  # the twin says when its policy could take over
+            self.operator.twin_advises = True
+            if status["can_hand_back"]:
+                self.operator.tell_can_hand_back()
         self.operator.observe(self._now, status["pose"], status["goal"], status["obstacles"])
 
     def command(self, now: float):

@@ -12,10 +12,13 @@ plays that person, under the same constraints:
 * It reacts late. What it presses at time ``t`` it decided from what it saw at
   ``t - delay``, ``delay`` drawn per decision from ``reaction_delay + U(0, delay_jitter)``. If
   several decisions fall due in one cycle, only the newest is pressed: the older ones are stale.
-* It helps for a limited time: after ``assist_steps`` key presses it presses ``s``. It hands back
-  earlier once the robot has cleared the tight spot: clearance to the mirrored obstacles (and the
-  walls) above 1.5 m and the heading within 30 degrees of the path ahead -- that decision, too,
-  is pressed after the reaction delay. It also hands back when the robot stands on the goal.
+* It drives until clear, as a person would: it hands back (``s``, after the reaction delay)
+  when the twin tells it the policy can take over from the robot's present state
+  (:meth:`~ScriptedOperator.tell_can_hand_back`: the twin's validation rollout from there
+  reaches the goal), when the robot stands on the goal, or after ``assist_steps`` (150) key
+  presses, a generous cap. A twin that says nothing of the kind (``twin_advises`` False) gets
+  the old rule instead: clearance to the mirrored obstacles (and the walls) above 1.5 m and the
+  heading within 30 degrees of the path ahead.
 
 How it drives
 -------------
@@ -111,7 +114,7 @@ class ScriptedOperator:
         arena_w: float,
         arena_h: float,
         *,
-        assist_steps: int = 30,
+        assist_steps: int = 150,
         reaction_delay: float = 0.3,
         linear: float = PAPER_LINEAR,
         angular: float = PAPER_ANGULAR,
@@ -138,6 +141,7 @@ class ScriptedOperator:
         self.lookahead = float(lookahead)
         self._keys = key_table(linear, angular)
         self._rng = np.random.default_rng(seed)
+        self.twin_advises = False  # True once the twin says when its policy can take over
         self.reset()
 
     # -- episode -------------------------------------------------------------------------------
@@ -151,11 +155,17 @@ class ScriptedOperator:
         self._engaged = False
         self._finished = False
         self._hand_back_decided = False
+        self._told = False  # the twin said its policy can take over from here
         self._path: np.ndarray | None = None  # (k, 2) [m]
         self._cum: np.ndarray | None = None  # (k,) [m] arc length at each path point
         self._planned_for: tuple | None = None  # (goal, obstacles) the path was planned for
         self.plans = 0  # planner calls this episode
         self.last_reason = ""  # why the last decision was taken, in words (for logs and tests)
+
+    def tell_can_hand_back(self) -> None:
+        """The twin says its policy can take over from the present state: hand back."""
+        self.twin_advises = True
+        self._told = True
 
     @property
     def engaged(self) -> bool:
@@ -232,11 +242,14 @@ class ScriptedOperator:
         if math.hypot(gx - x, gy - y) < GOAL_REACHED:
             self.last_reason = "on the goal"
             return HAND_BACK_KEY
+        if self._told:
+            self.last_reason = "the twin can take over"
+            return HAND_BACK_KEY
         self._update_path(x, y, (gx, gy), obstacles)
         tx, ty = self._target(x, y, (gx, gy))
         e = _wrap(math.atan2(ty - y, tx - x) - yaw)  # heading error to the lookahead point
         here = self._clearance(x, y, obstacles)
-        if here > HAND_BACK_CLEARANCE and abs(e) < HAND_BACK_HEADING:
+        if not self.twin_advises and here > HAND_BACK_CLEARANCE and abs(e) < HAND_BACK_HEADING:
             self.last_reason = f"clear: clearance {here:.2f} m, heading error {e:+.2f} rad"
             return HAND_BACK_KEY
         key = self._rule(x, y, yaw, e, here, obstacles)

@@ -40,6 +40,8 @@ STATUS_MODE = "mode"  # str: what the twin is doing ("deploy", "retrain", ...)
 STATUS_EPISODE = "episode"  # int: the retraining episode, if retraining
 STATUS_DRIVER = "driver"  # str: who drives the robot now ("agent", "human", ...)
 STATUS_HUMAN_ENABLED = "human_enabled"  # bool: may a human drive now? sets TeleopState.enabled
+STATUS_CAN_HAND_BACK = "can_hand_back"  # bool: the twin's policy could take over from here
+HAND_BACK_HINT = "the twin can take over: press s to hand back"  # what displays then show
 
 
 @runtime_checkable
@@ -80,6 +82,11 @@ class TeleopSnapshot:
     rejected: int  # presses ignored because human input was disabled
     unknown: int  # presses of keys that are not among the nine
     status: dict[str, Any] = field(default_factory=dict)  # the twin's last notify()
+
+    @property
+    def can_hand_back(self) -> bool:
+        """The twin says its policy could take over from the human's present state."""
+        return bool(self.status.get(STATUS_CAN_HAND_BACK, False))
 
 
 class TeleopState:
@@ -266,6 +273,12 @@ class TeleopState:
         """Presses (and take-overs) ignored because human input was disabled."""
         with self._lock:
             return self._rejected
+
+    @property
+    def can_hand_back(self) -> bool:
+        """The twin says its policy could take over from the human's present state."""
+        with self._lock:
+            return bool(self._status.get(STATUS_CAN_HAND_BACK, False))
 
     @property
     def status(self) -> dict[str, Any]:

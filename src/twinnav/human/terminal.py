@@ -43,6 +43,7 @@ from typing import IO, Any
 
 from twinnav.human.keys import KeyCommand, key_table, lookup
 from twinnav.human.teleop import (
+    HAND_BACK_HINT,
     KEY_TIMEOUT,
     STATUS_DRIVER,
     STATUS_EPISODE,
@@ -149,6 +150,8 @@ def status_text(snap: TeleopSnapshot) -> str:
         key = snap.last_key
         what = f"{key.key} {key.meaning}" if (v, omega) != (0.0, 0.0) and key else "no key: zero"
         cmd = f"v={v:+.2f} m/s  omega={omega:+.2f} rad/s  ({what})"
+    if snap.can_hand_back and snap.enabled:
+        cmd += f" -- {HAND_BACK_HINT}"
     return " | ".join(head) + "\nhuman command: " + cmd
 
 

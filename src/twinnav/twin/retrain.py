@@ -6,7 +6,7 @@ that reaches the goal, or when its budget of updates and experience runs out. Th
 no clock, so a seeded retraining ends the same on an idle and a loaded machine; wall time is
 only an outer safety cap (``max_seconds``), reported (``RetrainEnd.WALL_CAP``) when it bites.
 A human drives a world of their own beside them; their transitions become demonstrations.
-docs/ARCHITECTURE.md ("How retraining works") explains the schedule and how the demonstrations are used.
+docs/ARCHITECTURE.md ("How retraining works") explains the schedule and the demonstrations.
 """
 
 from __future__ import annotations
@@ -51,7 +51,9 @@ class RetrainSettings:
     validate_every: int = 8  # episodes between validation rollouts ...
     validate_steps: int = 1  # ... and at least this many steps between them (0: by episodes)
     validate_wait: float = 0.01  # training steps a validation waits per step it rolled out
-    human_steps: int = 30  # steps of each human-assisted episode a human may drive
+    human_steps: int = 150  # steps of a human-assisted episode a human may drive at most ...
+    hand_back_every: int = 5  # ... and every this many of them, a validation rollout from the
+    # human's present state: when it reaches the goal the operator is told the twin can take over
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
     demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
     demo_bc_updates: int = 2000  # ... falling linearly to 0 over this many updates
@@ -112,6 +114,9 @@ class EpisodeState:
     experience: int = 0
     shown: int = 0  # the world the status shows: the human's while they may drive
     last_human: float = 0.0
+    can_hand_back: bool = False  # the policy reaches the goal from the human's present state
+    checked_at: int = -1  # human steps at the last such check
+    takeover_starts: list[dict] = field(default_factory=list)  # states the policy solves from
     next_episode: int = 0  # the id the next episode started gets
     ended: tuple = ()  # of the last step: (worlds whose episode ended, reached, collided)
 
@@ -291,7 +296,10 @@ class Retrainer:
         if st.realtime:
             time.sleep(max(0.0, st.last_human + core.config.dt - time.monotonic()))
             st.last_human = time.monotonic()
-        human.notify(_status(core, st.sim_time, int(st.episode_id[0]), "human"))
+        self._check_takeover(st)
+        status = _status(core, st.sim_time, int(st.episode_id[0]), "human")
+        status["can_hand_back"] = st.can_hand_back
+        human.notify(status)
         cmd = human.command(time.monotonic() if st.realtime else st.sim_time)
         if in_window:
             st.human_left -= 1
@@ -303,6 +311,20 @@ class Retrainer:
         st.demos.append((obs[0].copy(), actions[0].copy(), self.agent.act(obs[0])))
         if st.human_total > 1:  # the first one is the halt itself
             st.demo_starts.append(core.snapshot(0))
+
+    def _check_takeover(self, st: EpisodeState) -> None:
+        """Every ``hand_back_every`` human steps: could the policy take over from here?"""
+        every = self.settings.hand_back_every
+        if every <= 0 or st.can_hand_back or st.human_total == st.checked_at:
+            return
+        if st.human_total == 0 or st.human_total % every:
+            return
+        st.checked_at = st.human_total
+        snap = st.core.snapshot(0)
+        ok, _ = self.validate(st.core, snap)
+        if ok:
+            st.can_hand_back = True
+            st.takeover_starts.append(snap)
 
     def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray) -> None:
         """The live worlds' transitions into the replay buffer; the human's as demonstrations."""
@@ -347,6 +369,7 @@ class Retrainer:
                 st.human_done += 1
                 st.human_left = s.human_steps if st.human_done < s.human_episodes else 0
                 st.live[0] = st.human_left > 0 or st.realtime
+                st.can_hand_back, st.checked_at = False, -1
                 self._restart(st, 0)
                 continue
             st.episodes += 1

@@ -197,6 +197,7 @@ function onState(s) {
   tag.className = "tag" + (on ? " on" : " off");
   $("pad").className = "pad" + (on ? "" : " off");
   if (!on) stopRepeat();
+  $("handback").hidden = !(h && on && h.can_hand_back);
 
   const r = s.retrain || {};
   $("rt-title").textContent = r.active ? "#" + r.number + " running" :
