@@ -209,13 +209,19 @@ def _robot_setup(args):
 
 
 def _table(report: dict) -> str:
-    lines = [f"{'scenario':14s} {'success':>8s} {'collision':>9s} {'timeout':>8s} {'travel s':>9s}"]
+    lines = [f"{'scenario':14s} {'success':>8s} {'collision':>9s} {'timeout':>8s} {'travel s':>9s}"
+             f" {'waiting s':>9s} {'mission s':>9s}"]  # fmt: skip
     rows = list(report["per_scenario"].items()) + [("all", report)]
+
+    def sec(t) -> str:
+        return "-" if t is None else f"{t:9.1f}"
+
     for name, r in rows:
         t = r["mean_travel_time_s"]
         lines.append(
             f"{name:14s} {r['success_rate']:8.0%} {r['collision_rate']:9.0%} "
-            f"{r['timeout_rate']:8.0%} {'-' if t is None else f'{t:9.1f}':>9s}"
+            f"{r['timeout_rate']:8.0%} {sec(t):>9s} {sec(r.get('mean_waiting_time_s')):>9s} "
+            f"{sec(r.get('mean_mission_time_s', t)):>9s}"
         )
     return f"method {report['method']} ({report['world']}), {report['episodes']} episodes\n" + (
         "\n".join(lines)

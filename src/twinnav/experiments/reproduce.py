@@ -151,7 +151,8 @@ def _method_stats(ms: list[dict]) -> dict:
         lo, hi = wilson(c, n)
         out[f"{k}_rate"] = c / n if n else 0.0
         out[f"{k}_ci"] = [lo, hi]
-    for key, field in (("travel_time_s", "travel_time_s"), ("mission_time_s", "mission_time_s")):
+    for key, field in (("travel_time_s", "travel_time_s"), ("mission_time_s", "mission_time_s"),
+                       ("waiting_time_s", "waiting_time_s")):  # fmt: skip
         ci = mean_ci([d[field] for d in ms if d["outcome"] == SUCCESS])
         out[key] = ci[0] if ci else None
         out[f"{key}_ci"] = [max(0.0, ci[1]), ci[2]] if ci else None  # a time is never negative
@@ -161,6 +162,11 @@ def _method_stats(ms: list[dict]) -> dict:
     out["retrain_time_s"] = ci[0] if ci else None
     out["retrain_time_ci"] = [ci[1], ci[2]] if ci else None
     out["human_steps"] = sum(d["human_steps"] for d in ms)
+    learned = [r["human_steps"] for r in retr if r["episodes"] > 0]
+    out["median_human_steps"] = float(np.median(learned)) if learned else None
+    out["waits"] = sum(d.get("waits", 0) for d in ms)
+    out["waits_resolved"] = sum(d.get("waits_resolved", 0) for d in ms)  # retrainings avoided
+    out["retrainings_wall_capped"] = sum(bool(r.get("wall_capped")) for r in retr)
     out["physical_collisions"] = sum(d["physical_collisions"] for d in ms)
     out["per_scenario"] = {
         sc: {
@@ -219,7 +225,8 @@ def _readme(res: dict, figures: dict) -> str:
         "|---|" + "---|" * 3,
     ]
     rows = [
-        ("Mission time (travel + halted)", "mission_time_s", "s"),
+        ("Mission time (travel + waiting + halted)", "mission_time_s", "s"),
+        ("Waiting for movers", "waiting_time_s", "s"),
         ("Retraining time per retraining", "retrain_time_s", "s"),
     ]
     for name, key, unit in rows:
@@ -231,6 +238,7 @@ def _readme(res: dict, figures: dict) -> str:
     for name, key in (
         ("Retrainings", "retrainings"),
         ("Human steps", "human_steps"),
+        ("Waits for movers (resolved without retraining)", "waits_resolved"),
         ("Physical collisions", "physical_collisions"),
     ):
         L.append(f"| {name} | " + " | ".join(str(res["methods"][m][key]) for m in METHODS) + " |")
