@@ -19,6 +19,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from twinnav.envs.core import NavCore
+from twinnav.twin.course import Course, CourseSettings
 from twinnav.twin.safety import ClearanceFloor, collision_threshold
 from twinnav.types import RetrainEnd
 
@@ -60,6 +61,7 @@ class RetrainSettings:
     demo_q_filter: bool = True  # clone only where the critic rates the human's action higher
     demo_fraction: float = 0.25  # share of every batch drawn from the demonstrations
     demo_resets: float = 0.5  # share of episodes started from a state the human drove through
+    course: CourseSettings = field(default_factory=CourseSettings)  # what to change on a stall
 
 
 @dataclass
@@ -78,6 +80,7 @@ class RetrainResult:
     imitation_gap_after: float | None = None
     end: RetrainEnd = RetrainEnd.BUDGET  # how it ended (``reason`` says it in words)
     wall_capped: bool = False  # the wall-clock safety cap ended it, not the budget
+    course_changes: list[dict] = field(default_factory=list)  # {"updates", "stage"} per change
 
 
 @dataclass
@@ -117,6 +120,7 @@ class EpisodeState:
     can_hand_back: bool = False  # the policy reaches the goal from the human's present state
     checked_at: int = -1  # human steps at the last such check
     takeover_starts: list[dict] = field(default_factory=list)  # states the policy solves from
+    course: Course | None = None  # what is tried, changed when validation shows no progress
     next_episode: int = 0  # the id the next episode started gets
     ended: tuple = ()  # of the last step: (worlds whose episode ended, reached, collided)
 
@@ -154,6 +158,8 @@ class Retrainer:
         self.settings = settings or RetrainSettings()
         self.rng = np.random.default_rng(seed)
         self.last_state: EpisodeState | None = None  # the latest run's, for inspection
+        # the latest validation rollout: the closest it came to the goal [m], states along it
+        self.last_rollout: tuple[float, list[dict]] = (float("inf"), [])
 
     @property
     def s(self) -> RetrainSettings:
@@ -177,12 +183,19 @@ class Retrainer:
             return False, 0
         core.set_collision_distance(threshold)
         keep_floor = self.margin > 0.0 or threshold < core.config.collision_distance
+        closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
+        self.last_rollout = (closest, states)
         for k in range(int(core.max_steps[0])):
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
             if keep_floor and not reached[0] and not floor.ok(float(core.clearance[0])):
                 return False, k + 1
             if term[0] or trunc[0]:
                 return bool(reached[0]), k + 1
+            if float(core.goal_distance[0]) < closest:
+                closest = float(core.goal_distance[0])
+                self.last_rollout = (closest, states)
+            if every > 0 and k % every == every - 1:
+                states.append(core.snapshot(0))
         return False, int(core.max_steps[0])
 
     def run(
@@ -203,6 +216,7 @@ class Retrainer:
                 ok, st.vsteps = self.validate(source, st.snap)
                 if ok:
                     return self._result(st, True, "validated", RetrainEnd.VALIDATED)
+                st.course.validated(*self.last_rollout, st.updates)
                 st.next_check = self._next_check(st.step_no, st.vsteps)
             stop = abort() if abort is not None else None
             if stop:
@@ -255,7 +269,7 @@ class Retrainer:
             next_validation=s.validate_every,
             human_left=s.human_steps if h and s.human_episodes > 0 else 0,
             live=np.ones(n, bool), episode_id=np.arange(n), returns=np.zeros(n),
-            last_human=time.monotonic(), next_episode=n,
+            last_human=time.monotonic(), next_episode=n, course=Course(s.course, s.noise),
         )  # fmt: skip
         self.last_state = st
         for i in range(n):
@@ -268,7 +282,7 @@ class Retrainer:
         """One step of every world: act, store, update. True if a validation is due by steps."""
         s, core = self.settings, st.core
         obs = core.obs.copy()
-        actions = self.agent.act(obs, noise_sigma=s.noise, rng=self.rng)
+        actions = self.agent.act(obs, noise_sigma=st.course.exploration, rng=self.rng)
         actions = np.asarray(actions, dtype=np.float32).reshape(st.n, 2)
         demo = np.zeros(st.n, bool)
         if st.h:
@@ -325,6 +339,7 @@ class Retrainer:
         if ok:
             st.can_hand_back = True
             st.takeover_starts.append(snap)
+            st.course.add_starts([snap])
 
     def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray) -> None:
         """The live worlds' transitions into the replay buffer; the human's as demonstrations."""
@@ -410,7 +425,8 @@ class Retrainer:
             gap_after = float(np.linalg.norm(self.agent.act(states) - human_a, axis=1).mean())
         return RetrainResult(ok, st.episodes, st.updates, time.perf_counter() - st.t0,
                              st.human_total, st.vsteps, reason, st.per_episode, gap_before,
-                             gap_after, end, end == RetrainEnd.WALL_CAP)  # fmt: skip
+                             gap_after, end, end == RetrainEnd.WALL_CAP,
+                             list(st.course.changes))  # fmt: skip
 
     # -- helpers ------------------------------------------------------------------------------
 
@@ -456,7 +472,10 @@ class Retrainer:
         """World i back to the halt -- or, for a ``demo_resets`` share of the agent's episodes
         once a human has driven, to a random state along the human's way."""
         core, snap, begins = st.core, st.snap, "halt"
-        if from_demo and st.demo_starts and self.rng.random() < self.settings.demo_resets:
+        easier = st.course.start(self.rng) if from_demo and st.course is not None else None
+        if easier is not None:
+            snap, begins = easier, "curriculum"
+        elif from_demo and st.demo_starts and self.rng.random() < self.settings.demo_resets:
             snap = st.demo_starts[int(self.rng.integers(len(st.demo_starts)))]
             begins = "human path"
         core.restore(i, snap)

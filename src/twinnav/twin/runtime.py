@@ -476,5 +476,6 @@ def _record(t_halt: float, reason: str, seconds: float, result) -> dict:
         "episode_returns": [round(e["return"], 2) for e in result.per_episode],
         "imitation_gap_before": result.imitation_gap_before,
         "imitation_gap_after": result.imitation_gap_after,
+        "course_changes": result.course_changes,  # what retraining changed when stalled
         "wall_capped": result.wall_capped,  # the wall-clock safety cap ended it, not the budget
     }
