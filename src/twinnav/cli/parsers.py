@@ -210,6 +210,12 @@ def add_bench(sub) -> None:
     )
     s.add_argument("--json", type=v.text, help="also write the figures to this JSON file")
     s.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    # bench retrain only: a subset of its captured halts, and what retraining may change
+    s.add_argument("--scenarios", type=v.text, help="retrain: comma-separated scenario names")
+    s.add_argument("--seeds", type=v.seeds, help="retrain: seeds per scenario (3; --quick 1)")
+    s.add_argument("--repeats", type=v.seeds, help="retrain: retrainings per halt (3; --quick 1)")
+    s.add_argument("--no-course", action="store_true",
+                   help="retrain: never change course on a stall (the comparison)")  # fmt: skip
     s.set_defaults(run="twinnav.cli.learning:bench")
 
 

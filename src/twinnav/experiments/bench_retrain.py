@@ -5,10 +5,11 @@ seed a twin mission runs under the ``default`` reality until its first halt that
 (one the present policy cannot already solve from the twin's snapshot). That halt is captured
 whole -- the twin's world, the agent (weights and optimizers) and its buffers -- and the mission
 stops there. Then copies of it retrain as TD3DT (no human) and with the scripted operator
-(hitl), ``repeats`` times each with retraining seeds 0, 1, ... (the same seeds and budget, 60 s
-wall clock, for both): whether a retraining validates after 100 or after 1,000 updates is much
+(hitl), ``repeats`` times each with retraining seeds 0, 1, ... (the same seeds and budget, in
+updates, for both): whether a retraining validates after 100 or after 1,000 updates is much
 a matter of its exploration noise, so one run per halt says little. Reported: every paired
-halt-to-resume time (a retraining that runs out of budget counts its full budget), the medians
+halt-to-resume time (a retraining that runs out of budget counts the time it took to spend
+it), the share of retrainings whose budget ran out, the human steps per retraining, the medians
 of each method and their ratio (``speedup``), the same for the updates to resume (which do not
 depend on the machine's load: ``speedup_updates``), the 90th percentiles, and how often each
 validated. A halt at which the
@@ -37,6 +38,8 @@ from twinnav.experiments.commands import make_operator
 from twinnav.experiments.missions import MissionHooks, load_pretrained, run_mission
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
+from twinnav.sim.scenario import load_scenario
+from twinnav.twin.course import CourseSettings
 from twinnav.twin.retrain import Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetySettings, collision_threshold
 
@@ -121,7 +124,6 @@ def run(
     torch.set_num_threads(1)  # as in a mission: the control loop shares the machine
     settings = settings or RetrainSettings()
     safety = SafetySettings()
-    budget = settings.max_seconds
     pre = load_pretrained(model)
     warm = False
     times = {"td3dt": [], "hitl": []}
@@ -153,8 +155,7 @@ def run(
                 row = dict(row, repeat=rep)
                 for method in ("td3dt", "hitl"):
                     res = retrain_from(halt, method, rep, settings)
-                    # a retraining that gives up early (its episode budget) costs the full time
-                    took = res.seconds if res.success else max(res.seconds, budget)
+                    took = res.seconds  # one that runs out took as long as its budget lasted
                     times[method].append(took)
                     counts[method].append(res.updates)
                     validated[method].append(res.success)
@@ -164,6 +165,8 @@ def run(
                         "episodes": res.episodes,
                         "updates": res.updates,
                         "human_steps": res.human_steps,
+                        "course_changes": [c["stage"] for c in res.course_changes],
+                        "wall_capped": res.wall_capped,
                     }
                     if method == "hitl":
                         human_steps.append(res.human_steps)
@@ -204,6 +207,11 @@ def run(
         "hitl_validated": sum(validated["hitl"]),
         "td3dt_validated": sum(validated["td3dt"]),
         "human_steps_per_retraining": human_steps,
+        "median_human_steps": float(np.median(human_steps)) if human_steps else None,
+        "budget_exhausted_share": {
+            m: (1.0 - sum(v) / len(v)) if v else None for m, v in validated.items()
+        },
+        "course": settings.course.enabled,
         "imitation_gap_before_median": float(np.median([g[0] for g in gaps])) if gaps else None,
         "imitation_gap_after_median": float(np.median([g[1] for g in gaps])) if gaps else None,
         "pairs": pairs,
@@ -216,6 +224,7 @@ def run(
         + f"; 90th percentile hitl {_s(p90['hitl'])}, td3dt {_s(p90['td3dt'])}"
         + f"; validated hitl {out['hitl_validated']}, td3dt {out['td3dt_validated']}"
         + f" of {len(pairs)}"
+        + (f"; median human steps {out['median_human_steps']:.0f}" if human_steps else "")
     )
     if gaps:
         log(
@@ -236,7 +245,16 @@ def _n(x):
 
 def main(args) -> int:
     check_output_file(args.json, "--json")  # before the measurement, not after it
-    out = run(seeds=1 if args.quick else 3, repeats=1 if args.quick else 3)
+    names = getattr(args, "scenarios", None)
+    scenarios = tuple(n.strip() for n in names.split(",") if n.strip()) if names else SCENARIOS
+    for name in scenarios:
+        load_scenario(name)  # a bad name: one line now, not after the first halts
+    settings = RetrainSettings()
+    if getattr(args, "no_course", False):
+        settings.course = CourseSettings(enabled=False)
+    seeds = getattr(args, "seeds", None) or (1 if args.quick else 3)
+    repeats = getattr(args, "repeats", None) or (1 if args.quick else 3)
+    out = run(seeds=seeds, repeats=repeats, scenarios=scenarios, settings=settings)
     if args.json:
         write_json(args.json, out)
     return 0
