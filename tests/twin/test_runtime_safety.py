@@ -146,8 +146,9 @@ def test_retraining_resolves_a_small_crafted_trap_within_budget():
     core = NavCore(sc, 1, pre.nav)
     core.reset(0, Layout((), (Box(5.0, 4.0, 0.4, 2.0, 0.0),), (), robot, goal))  # a wall ahead
     agent = copy.deepcopy(pre.agent)
+    # the budget is the default one, in updates: the same outcome on any machine's load
     r = Retrainer(agent, *rehearsal_buffers(agent, pre.nav, steps=5000, seed=0),
-                  settings=RetrainSettings(max_seconds=90), seed=0)  # fmt: skip
+                  settings=RetrainSettings(), seed=0)  # fmt: skip
     before, _ = r.validate(core, core.snapshot(0))
     assert not before  # the pre-trained policy does not get past this wall
     result = r.run(core)
