@@ -2,9 +2,11 @@
 
 :class:`Retrainer` runs ``worlds`` parallel episodes from the twin's snapshot at the halt, keeps
 learning with the pre-training buffers, and stops at the first deterministic validation rollout
-that reaches the goal, or when its budget of wall time and experience runs out. A human drives a
-world of their own beside them; their transitions become demonstrations. docs/ARCHITECTURE.md
-("How retraining works") explains the schedule and how the demonstrations are used.
+that reaches the goal, or when its budget of updates and experience runs out. The budget counts
+no clock, so a seeded retraining ends the same on an idle and a loaded machine; wall time is
+only an outer safety cap (``max_seconds``), reported (``RetrainEnd.WALL_CAP``) when it bites.
+A human drives a world of their own beside them; their transitions become demonstrations.
+docs/ARCHITECTURE.md ("How retraining works") explains the schedule and the demonstrations.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from twinnav.envs.core import NavCore
+from twinnav.twin.course import Course, CourseSettings
 from twinnav.twin.safety import ClearanceFloor, collision_threshold
 from twinnav.types import RetrainEnd
 
@@ -41,20 +44,24 @@ class HumanInput(Protocol):
 class RetrainSettings:
     worlds: int = 8  # parallel episodes from the snapshot
     max_episodes: int = 400  # experience budget, in full-length episodes of all agent worlds
-    max_seconds: float = 60.0  # [s] wall clock
+    max_updates: int = 4000  # gradient updates: the budget (no clock: the same on any machine)
+    max_seconds: float = 300.0  # [s] wall clock: only an outer safety cap, reported if it bites
     episode_steps: int = 250  # steps per retraining episode (25 s of robot time)
     noise: float = 0.3  # exploration std in action units
     utd: float = 0.5  # gradient updates per environment step
     validate_every: int = 8  # episodes between validation rollouts ...
     validate_steps: int = 1  # ... and at least this many steps between them (0: by episodes)
     validate_wait: float = 0.01  # training steps a validation waits per step it rolled out
-    human_steps: int = 30  # steps of each human-assisted episode a human may drive
+    human_steps: int = 150  # steps of a human-assisted episode a human may drive at most ...
+    hand_back_every: int = 5  # ... and every this many of them, a validation rollout from the
+    # human's present state: when it reaches the goal the operator is told the twin can take over
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
     demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
     demo_bc_updates: int = 2000  # ... falling linearly to 0 over this many updates
     demo_q_filter: bool = True  # clone only where the critic rates the human's action higher
     demo_fraction: float = 0.25  # share of every batch drawn from the demonstrations
     demo_resets: float = 0.5  # share of episodes started from a state the human drove through
+    course: CourseSettings = field(default_factory=CourseSettings)  # what to change on a stall
 
 
 @dataclass
@@ -72,6 +79,8 @@ class RetrainResult:
     imitation_gap_before: float | None = None
     imitation_gap_after: float | None = None
     end: RetrainEnd = RetrainEnd.BUDGET  # how it ended (``reason`` says it in words)
+    wall_capped: bool = False  # the wall-clock safety cap ended it, not the budget
+    course_changes: list[dict] = field(default_factory=list)  # {"updates", "stage"} per change
 
 
 @dataclass
@@ -108,6 +117,10 @@ class EpisodeState:
     experience: int = 0
     shown: int = 0  # the world the status shows: the human's while they may drive
     last_human: float = 0.0
+    can_hand_back: bool = False  # the policy reaches the goal from the human's present state
+    checked_at: int = -1  # human steps at the last such check
+    takeover_starts: list[dict] = field(default_factory=list)  # states the policy solves from
+    course: Course | None = None  # what is tried, changed when validation shows no progress
     next_episode: int = 0  # the id the next episode started gets
     ended: tuple = ()  # of the last step: (worlds whose episode ended, reached, collided)
 
@@ -145,6 +158,8 @@ class Retrainer:
         self.settings = settings or RetrainSettings()
         self.rng = np.random.default_rng(seed)
         self.last_state: EpisodeState | None = None  # the latest run's, for inspection
+        # the latest validation rollout: the closest it came to the goal [m], states along it
+        self.last_rollout: tuple[float, list[dict]] = (float("inf"), [])
 
     @property
     def s(self) -> RetrainSettings:
@@ -168,12 +183,19 @@ class Retrainer:
             return False, 0
         core.set_collision_distance(threshold)
         keep_floor = self.margin > 0.0 or threshold < core.config.collision_distance
+        closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
+        self.last_rollout = (closest, states)
         for k in range(int(core.max_steps[0])):
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
             if keep_floor and not reached[0] and not floor.ok(float(core.clearance[0])):
                 return False, k + 1
             if term[0] or trunc[0]:
                 return bool(reached[0]), k + 1
+            if float(core.goal_distance[0]) < closest:
+                closest = float(core.goal_distance[0])
+                self.last_rollout = (closest, states)
+            if every > 0 and k % every == every - 1:
+                states.append(core.snapshot(0))
         return False, int(core.max_steps[0])
 
     def run(
@@ -194,18 +216,25 @@ class Retrainer:
                 ok, st.vsteps = self.validate(source, st.snap)
                 if ok:
                     return self._result(st, True, "validated", RetrainEnd.VALIDATED)
+                st.course.validated(*self.last_rollout, st.updates)
                 st.next_check = self._next_check(st.step_no, st.vsteps)
             stop = abort() if abort is not None else None
             if stop:
                 return self._result(st, False, f"aborted: {stop}", RetrainEnd.ABORTED)
-            if (
-                st.experience >= st.budget
-                or time.perf_counter() - st.t0 > self.settings.max_seconds
-            ):
+            spent = self.budget_spent(st)
+            capped = not spent and time.perf_counter() - st.t0 > self.settings.max_seconds
+            if spent or capped:
                 ok, st.vsteps = self.validate(source, st.snap)
                 if ok:
                     return self._result(st, True, "validated", RetrainEnd.VALIDATED)
+                if capped:
+                    reason = f"wall-clock cap of {self.settings.max_seconds:g} s"
+                    return self._result(st, False, reason, RetrainEnd.WALL_CAP)
                 return self._result(st, False, "budget exhausted", RetrainEnd.BUDGET)
+
+    def budget_spent(self, st: EpisodeState) -> bool:
+        """The budget decision: updates and experience only, never a clock."""
+        return st.experience >= st.budget or st.updates >= self.settings.max_updates
 
     # -- the steps of a run -----------------------------------------------------------------
 
@@ -240,7 +269,7 @@ class Retrainer:
             next_validation=s.validate_every,
             human_left=s.human_steps if h and s.human_episodes > 0 else 0,
             live=np.ones(n, bool), episode_id=np.arange(n), returns=np.zeros(n),
-            last_human=time.monotonic(), next_episode=n,
+            last_human=time.monotonic(), next_episode=n, course=Course(s.course, s.noise),
         )  # fmt: skip
         self.last_state = st
         for i in range(n):
@@ -253,7 +282,7 @@ class Retrainer:
         """One step of every world: act, store, update. True if a validation is due by steps."""
         s, core = self.settings, st.core
         obs = core.obs.copy()
-        actions = self.agent.act(obs, noise_sigma=s.noise, rng=self.rng)
+        actions = self.agent.act(obs, noise_sigma=st.course.exploration, rng=self.rng)
         actions = np.asarray(actions, dtype=np.float32).reshape(st.n, 2)
         demo = np.zeros(st.n, bool)
         if st.h:
@@ -281,7 +310,10 @@ class Retrainer:
         if st.realtime:
             time.sleep(max(0.0, st.last_human + core.config.dt - time.monotonic()))
             st.last_human = time.monotonic()
-        human.notify(_status(core, st.sim_time, int(st.episode_id[0]), "human"))
+        self._check_takeover(st)
+        status = _status(core, st.sim_time, int(st.episode_id[0]), "human")
+        status["can_hand_back"] = st.can_hand_back
+        human.notify(status)
         cmd = human.command(time.monotonic() if st.realtime else st.sim_time)
         if in_window:
             st.human_left -= 1
@@ -293,6 +325,21 @@ class Retrainer:
         st.demos.append((obs[0].copy(), actions[0].copy(), self.agent.act(obs[0])))
         if st.human_total > 1:  # the first one is the halt itself
             st.demo_starts.append(core.snapshot(0))
+
+    def _check_takeover(self, st: EpisodeState) -> None:
+        """Every ``hand_back_every`` human steps: could the policy take over from here?"""
+        every = self.settings.hand_back_every
+        if every <= 0 or st.can_hand_back or st.human_total == st.checked_at:
+            return
+        if st.human_total == 0 or st.human_total % every:
+            return
+        st.checked_at = st.human_total
+        snap = st.core.snapshot(0)
+        ok, _ = self.validate(st.core, snap)
+        if ok:
+            st.can_hand_back = True
+            st.takeover_starts.append(snap)
+            st.course.add_starts([snap])
 
     def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray) -> None:
         """The live worlds' transitions into the replay buffer; the human's as demonstrations."""
@@ -337,6 +384,7 @@ class Retrainer:
                 st.human_done += 1
                 st.human_left = s.human_steps if st.human_done < s.human_episodes else 0
                 st.live[0] = st.human_left > 0 or st.realtime
+                st.can_hand_back, st.checked_at = False, -1
                 self._restart(st, 0)
                 continue
             st.episodes += 1
@@ -354,7 +402,7 @@ class Retrainer:
             successes=sum(e["outcome"] == "success" for e in st.per_episode),
             seconds=time.perf_counter() - st.t0,
             updates=st.updates,
-            budget_used=st.experience / st.budget if st.budget else 1.0,
+            budget_used=self._budget_used(st),
         )
         return status
 
@@ -377,9 +425,16 @@ class Retrainer:
             gap_after = float(np.linalg.norm(self.agent.act(states) - human_a, axis=1).mean())
         return RetrainResult(ok, st.episodes, st.updates, time.perf_counter() - st.t0,
                              st.human_total, st.vsteps, reason, st.per_episode, gap_before,
-                             gap_after, end)  # fmt: skip
+                             gap_after, end, end == RetrainEnd.WALL_CAP,
+                             list(st.course.changes))  # fmt: skip
 
     # -- helpers ------------------------------------------------------------------------------
+
+    def _budget_used(self, st: EpisodeState) -> float:
+        """The share of the budget spent: the larger of experience and updates."""
+        exp = st.experience / st.budget if st.budget else 1.0
+        upd = st.updates / self.settings.max_updates if self.settings.max_updates > 0 else 1.0
+        return min(1.0, max(exp, upd))
 
     def _threshold(self, clearance: float, config) -> float | None:
         """The collision threshold of rollouts from a state with this clearance (None: none)."""
@@ -417,7 +472,10 @@ class Retrainer:
         """World i back to the halt -- or, for a ``demo_resets`` share of the agent's episodes
         once a human has driven, to a random state along the human's way."""
         core, snap, begins = st.core, st.snap, "halt"
-        if from_demo and st.demo_starts and self.rng.random() < self.settings.demo_resets:
+        easier = st.course.start(self.rng) if from_demo and st.course is not None else None
+        if easier is not None:
+            snap, begins = easier, "curriculum"
+        elif from_demo and st.demo_starts and self.rng.random() < self.settings.demo_resets:
             snap = st.demo_starts[int(self.rng.integers(len(st.demo_starts)))]
             begins = "human path"
         core.restore(i, snap)
