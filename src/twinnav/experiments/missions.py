@@ -33,6 +33,7 @@ from twinnav.experiments.rehearsal import (
     rehearsal_buffers,
 )
 from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.twin.navigation import method_name, split_method
 from twinnav.twin.runtime import MissionResult, TwinRuntime, TwinSettings
 
 __all__ = [  # the loaders and buffers live in pretrained.py and rehearsal.py; kept importable
@@ -152,6 +153,7 @@ def run_mission(
     regression set before and after a retraining.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    method, planner = split_method(method)  # "td3dt+astar": td3dt with the planner
     if method != "td3" and not can_retrain(pre):
         pre.agent.update(None)  # raises the clear message: retraining needs the critics
     agent = copy.deepcopy(pre.agent)
@@ -170,6 +172,8 @@ def run_mission(
     ) as phys:
         st = settings or TwinSettings()
         changes = {"method": method, "max_steps": sc.max_steps}
+        if planner != "none":
+            changes["planner"] = planner
         if phys.realtime:
             changes["realtime"] = True
         st = TwinSettings(**{**st.__dict__, **changes})
@@ -191,7 +195,8 @@ def run_mission(
     measured = []
     if before is not None and res.retrainings:
         measured.append({"before": before, "after": regression_success(agent, pre.nav)})
-    return _report(sc, method, reality, seed, res, measured)
+    name = method_name(method, st.planner if method != "td3" else "none")
+    return _report(sc, name, reality, seed, res, measured)
 
 
 def _run(rt: TwinRuntime, on_runtime) -> MissionResult:

@@ -5,7 +5,8 @@ from the physical robot's scans through perception and tracking: static tracks b
 boxes; moving tracks become circles that keep moving at their tracked velocity (so the look-ahead
 and retraining see where they are going). The virtual robot stands at the odometry pose. The
 policy then acts on the twin's own clean scan of that mirrored world, not on the raw scan with its
-noise, dropouts and spurious returns.
+noise, dropouts and spurious returns. With a planner (:mod:`twinnav.twin.navigation`) the static
+obstacles also include the remembered map's boxes, and the twin's goal is the cycle's subgoal.
 """
 
 from __future__ import annotations
@@ -50,8 +51,18 @@ class VirtualTwin:
         self.boxes: list[Box] = []
         self.moving: list[MovingCircle] = []
 
-    def mirror(self, tracks: Sequence, odom: Odometry, prev_action: np.ndarray | None = None):
-        """Rebuild the world from ``tracks`` (perception's, world frame) at the odometry pose."""
+    def mirror(
+        self,
+        tracks: Sequence,
+        odom: Odometry,
+        prev_action: np.ndarray | None = None,
+        *,
+        goal: tuple[float, float] | None = None,
+        map_boxes: Sequence[Box] = (),
+    ):
+        """Rebuild the world from ``tracks`` (perception's, world frame) at the odometry pose;
+        ``map_boxes``: remembered static obstacles added to the tracks' (a planner's map);
+        ``goal``: the goal the twin's robot drives to this cycle (default: the mission's)."""
         circles, boxes, moving = [], [], []
         for t in tracks:
             if not (math.isfinite(t.x) and math.isfinite(t.y)):
@@ -62,12 +73,13 @@ class VirtualTwin:
                 boxes.append(Box(t.x, t.y, max(t.length, 0.05), max(t.width, 0.05), t.yaw))
             else:
                 circles.append(Circle(t.x, t.y, max(t.radius, 0.05)))
+        boxes.extend(map_boxes)
         self.circles, self.boxes, self.moving = circles, boxes, moving
         c = self.core
         c.world.set_static(0, circles, boxes)
         c.world.set_dynamic(0, tuple(moving), seed=0)
         c.set_pose(0, odom.x, odom.y, odom.yaw)
-        c.set_goal(0, *self.goal)
+        c.set_goal(0, *(self.goal if goal is None else goal))
         if prev_action is not None:
             c.prev_action[0] = prev_action
         c.refresh(0)

@@ -25,6 +25,7 @@ from twinnav.twin.freespace import free_space_probe
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
 from twinnav.twin.modes import ModeMachine
+from twinnav.twin.navigation import PLANNERS, Navigator
 from twinnav.twin.perception import Perception
 from twinnav.twin.policy import NumpyActor
 from twinnav.twin.retrain import HumanInput, Retrainer, RetrainSettings
@@ -45,6 +46,7 @@ class TwinSettings:
     max_risk_events: int = 30  # halts of any kind (also those the policy already solved)
     realtime: bool = False  # pace cycles by the wall clock (a real robot); sim robots advance
     localize: bool = True  # twin methods correct odometry drift against the known walls
+    planner: str = "none"  # "astar": twin methods drive to subgoals on a remembered map
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
     watch: WatchSettings = field(default_factory=WatchSettings)  # stale, lost, jumps
@@ -132,11 +134,19 @@ class TwinRuntime:
         st = self.settings
         if st.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {st.method!r}")
+        if st.planner not in PLANNERS:
+            raise ValueError(f"planner must be one of {PLANNERS}, got {st.planner!r}")
         self.nav = nav or NavConfig()
         self.agent = agent
         self.goal = (float(goal[0]), float(goal[1]))
         self.width, self.height = float(width), float(height)
         self.twin = VirtualTwin(width, height, self.goal, self.nav)
+        self.navigator = (  # the remembered map and the planner (twin methods only)
+            Navigator(width, height, self.goal, self.nav.collision_distance,
+                      st.safety.retrain_clearance)  # fmt: skip
+            if st.planner == "astar" and st.method != "td3"
+            else None
+        )
         self.perception = Perception(width, height)
         self.tracker = Tracker()
         self.safety = SafetyCheck(st.safety)
@@ -270,14 +280,17 @@ class TwinRuntime:
         free = free_space_probe(scan, (seen_from.x, seen_from.y, seen_from.yaw),
                                 range_sigma=self.perception.config.range_sigma)  # fmt: skip
         tracks = self.tracker.update(detections, scan.stamp, free)
-        self.twin.mirror(tracks, odom, self.prev_action)
+        nav = self._navigate(scan, seen_from, odom, tracks)
+        self.twin.mirror(tracks, odom, self.prev_action,
+                         goal=nav and nav.subgoal, map_boxes=nav.boxes if nav else ())  # fmt: skip
         dt = self.settings.control_dt
-        verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt)
+        verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt,
+                                    progress=self._progress())  # fmt: skip
         self.last_verdict = verdict
         if verdict.risk is None:
             if self.modes.mode == Mode.HALTED:
                 self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
-                self.safety.reset_progress(self.clock, self.twin.goal_distance)
+                self.safety.reset_progress(self.clock, self._progress())
             return self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
         self._halt(verdict.risk)
         st = self.settings
@@ -285,6 +298,24 @@ class TwinRuntime:
         if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
             return Outcome.OPERATOR_NEEDED
         return _Retrain(verdict.risk)
+
+    def _navigate(self, scan: Scan, seen_from: Odometry, odom: Odometry, tracks):
+        """With a planner: fold the scan into the map, plan, pick the subgoal (else None). A
+        path grown longer than the best progress so far (the map showed a dead end) restarts
+        the no-progress clock from the new path's length."""
+        if self.navigator is None:
+            return None
+        self.navigator.observe(scan, (seen_from.x, seen_from.y, seen_from.yaw), tracks)
+        nav = self.navigator.step((odom.x, odom.y), float(scan.stamp))
+        if nav.replanned and nav.progress > self.safety.best_distance:
+            self.safety.reset_progress(self.clock, nav.progress)
+        return nav
+
+    def _progress(self) -> float:
+        """[m] the no-progress rule's measure: the path's length to the goal with a planner,
+        else the straight-line goal distance."""
+        nav = self.navigator.last if self.navigator is not None else None
+        return self.twin.goal_distance if nav is None else nav.progress
 
     def _forward(self, action: np.ndarray) -> Outcome | None:
         """Send the action's twist; a non-finite one halts the robot for an operator (a policy
@@ -308,7 +339,8 @@ class TwinRuntime:
         self.modes.to(Mode.RETRAINING, self.clock, reason)
         human = self.human
         if human is not None:
-            human.notify({"mode": "RETRAINING", "human_enabled": True, "driver": "human"})
+            human.notify({"mode": "RETRAINING", "human_enabled": True, "driver": "human",
+                          "path": self._path()})  # fmt: skip
             self.modes.to(Mode.HUMAN, self.clock, "operator may steer the twin")
         t0 = time.perf_counter()
 
@@ -337,9 +369,14 @@ class TwinRuntime:
             return Outcome.OPERATOR_NEEDED
         self._actor.refresh()  # the retrained weights drive from now on
         self.safety.disarm_clearance()
-        self.safety.reset_progress(self.clock, self.twin.goal_distance)
+        self.safety.reset_progress(self.clock, self._progress())
         self.modes.to(Mode.AUTONOMOUS, self.clock, f"retrained ({result.reason})")
         return None
+
+    def _path(self) -> list[tuple[float, float]] | None:
+        """The planner's path to the goal [m] for the operator (None without one)."""
+        nav = self.navigator.last if self.navigator is not None else None
+        return None if nav is None or nav.path is None else [tuple(p) for p in nav.path]
 
     # -- the mission ---------------------------------------------------------------------------
 

@@ -68,6 +68,11 @@ class SafetyCheck:
     def reset_progress(self, now: float, distance: float) -> None:
         self._best_distance, self._best_time = distance, now
 
+    @property
+    def best_distance(self) -> float:
+        """[m] the least goal distance (or path length) seen since progress was last made."""
+        return self._best_distance
+
     def disarm_clearance(self) -> None:
         """A retraining validated the way out of the present spot."""
         self.clearance_armed = False
@@ -81,12 +86,19 @@ class SafetyCheck:
         return None
 
     def check(
-        self, core: NavCore, policy: Callable[[np.ndarray], np.ndarray], now: float, dt: float
+        self,
+        core: NavCore,
+        policy: Callable[[np.ndarray], np.ndarray],
+        now: float,
+        dt: float,
+        progress: float | None = None,
     ) -> Verdict:
-        """Look ahead in world 0 of ``core`` (restored afterwards) and judge the present state."""
+        """Look ahead in world 0 of ``core`` (restored afterwards) and judge the present state;
+        ``progress`` [m]: what the no-progress rule measures (default: the goal distance; with a
+        planner the path's length to the goal, as world 0's goal is then a subgoal)."""
         s = self.settings
         clearance = float(core.clearance[0])
-        distance = float(core.goal_distance[0])
+        distance = float(core.goal_distance[0]) if progress is None else float(progress)
         if clearance > s.retrain_clearance + s.rearm_margin:
             self.clearance_armed = True
         steps = max(1, int(round(s.horizon_s / dt)))

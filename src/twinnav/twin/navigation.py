@@ -1,0 +1,149 @@
+"""Per-mission navigation of the twin: the remembered map, the global planner, the subgoal.
+
+:class:`Navigator` is called once per control cycle of a twin method with ``planner = "astar"``
+(``TwinSettings.planner``). It folds the scan into the :class:`OccupancyMap` from the pose the
+scan was taken at (returns on moving tracks are not remembered), hands the changed map to the
+:class:`GlobalPlanner`, and returns a :class:`NavStep`: the subgoal the policy drives to (the
+real goal when it is in sight, or when there is no path), the path, the map's boxes for the
+mirrored world (bounded, nearest first, so a U stays closed when out of view) and the progress
+measure for the safety check's no-progress rule (the length of the path to the goal, not the
+straight-line distance). docs/PLANNER.md describes the map and the planner.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from twinnav.planning import GlobalPlanner, PlannerConfig
+from twinnav.robots.base import Scan
+from twinnav.sim.scenario import Box
+from twinnav.twin.occupancy import OccupancyConfig, OccupancyMap, moving_returns
+
+PLANNERS = ("none", "astar")
+MIRROR_BOXES = 120  # at most this many map boxes go into the mirrored world ...
+MIRROR_RANGE = 14.0  # [m] ... those whose nearest point lies within this of the robot
+# [m/s] a compact track this fast is treated as a mover for the map before it is confirmed
+MOVER_SPEED = 0.3
+MOVER_RADIUS = 0.6  # [m] the largest track radius counted as a possible mover
+# A real lidar has spurious returns (dust; the ``default`` reality: 0.5 % of the beams) at random
+# ranges: one hit must not make a cell occupied. Two sweeps' hits on the same cell do.
+MAP_CONFIG = OccupancyConfig(occupied_above=1.2)
+# [m] The path keeps this beyond the clearance rule of the safety check (1.0 m by default): a
+# path that grazes obstacles at the collision distance would halt the robot at every pass.
+PATH_MARGIN = 0.05
+
+
+def split_method(name: str) -> tuple[str, str]:
+    """``"td3dt+astar"`` -> ``("td3dt", "astar")``; a plain name keeps planner ``"none"``."""
+    base, _, planner = str(name).partition("+")
+    planner = planner or "none"
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r} in {name!r}")
+    return base, planner
+
+
+def method_name(method: str, planner: str) -> str:
+    """The report's name of a method run with a planner: ``td3dt`` or ``td3dt+astar``."""
+    return method if planner in ("none", "", None) else f"{method}+{planner}"
+
+
+@dataclass(frozen=True)
+class NavStep:
+    """One cycle's navigation: where the policy drives, why, and what the mirror adds."""
+
+    subgoal: tuple[float, float]  # the policy's goal this cycle [m]
+    path: tuple[tuple[float, float], ...] | None  # the planned path to the real goal
+    replanned: str  # the planner's reason ("" when it kept the path)
+    progress: float  # [m] remaining path length to the goal (straight line without a path)
+    boxes: tuple[Box, ...]  # the remembered map's obstacles near the robot, for the mirror
+
+
+class Navigator:
+    """The remembered map and the planner of one mission in a ``width`` x ``height`` arena; the
+    path keeps ``keep_clearance`` (the safety check's clearance rule) plus PATH_MARGIN, at least
+    ``collision_distance`` plus 0.1 m."""
+
+    def __init__(
+        self,
+        width: float,
+        height: float,
+        goal: tuple[float, float],
+        collision_distance: float,
+        keep_clearance: float = 1.0,
+        *,
+        map_config: OccupancyConfig | None = None,
+        planner_config: PlannerConfig | None = None,
+        max_boxes: int = MIRROR_BOXES,
+        box_range: float = MIRROR_RANGE,
+    ):
+        self.goal = (float(goal[0]), float(goal[1]))
+        self.map = OccupancyMap(width, height, map_config or MAP_CONFIG)
+        margin = max(0.1, keep_clearance + PATH_MARGIN - collision_distance)
+        cfg = planner_config or PlannerConfig(collision_distance=collision_distance, margin=margin)
+        self.planner = GlobalPlanner(self.map.spec, cfg)
+        self.max_boxes, self.box_range = int(max_boxes), float(box_range)
+        self._boxes: list[Box] = []
+        self._boxes_version = -1
+        self.replans = 0
+        self.last: NavStep | None = None
+
+    def observe(self, scan: Scan, pose: tuple[float, float, float], tracks) -> bool:
+        """Fold ``scan`` taken at ``pose`` (map frame) into the map; returns whether it changed.
+        Returns on moving tracks (and on fast compact ones not yet confirmed) are not marked."""
+        movers = [
+            (t.x, t.y, t.radius)
+            for t in tracks
+            if t.is_moving
+            or (math.hypot(t.vx, t.vy) > MOVER_SPEED and t.radius < MOVER_RADIUS)
+        ]
+        flags = moving_returns(pose, scan.angles, scan.ranges, movers) if movers else None
+        changed = self.map.update(
+            pose, scan.angles, scan.ranges, scan.range_max, scan.range_min, flags
+        )
+        if changed:
+            self.planner.set_map(self.map.occupied())
+        return changed
+
+    def step(self, pos: tuple[float, float], now: float) -> NavStep:
+        """The subgoal, path and mirror boxes for a robot at ``pos`` [m] at time ``now`` [s]."""
+        ps = self.planner.step((float(pos[0]), float(pos[1])), self.goal, now)
+        if ps.replanned:
+            self.replans += 1
+        if ps.path is None or ps.subgoal is None:
+            subgoal, progress = self.goal, math.dist(pos, self.goal)
+        else:
+            subgoal, progress = ps.subgoal, self.remaining(pos)
+        self.last = NavStep(subgoal, ps.path, ps.replanned, progress, tuple(self.boxes(pos)))
+        return self.last
+
+    def remaining(self, pos: tuple[float, float]) -> float:
+        """[m] from ``pos`` to its projection on the path, then along the path to its end."""
+        path = self.planner.path
+        if not path:
+            return math.dist(pos, self.goal)
+        i, proj, off = self.planner._project((float(pos[0]), float(pos[1])))
+        rest = (proj, *path[i + 1 :])
+        return off + sum(math.dist(a, b) for a, b in zip(rest[:-1], rest[1:], strict=True))
+
+    def boxes(self, pos: tuple[float, float]) -> list[Box]:
+        """The map's occupied cells as boxes shrunk to their cells' centres (a return lies
+        somewhere in its cell: this halves the quantisation), nearest ``max_boxes`` within
+        ``box_range`` of ``pos``."""
+        if self._boxes_version != self.map.version:
+            res = self.map.spec.resolution
+            self._boxes = [
+                Box(b.x, b.y, max(b.length - res, 0.02), max(b.width - res, 0.02), 0.0)
+                for b in self.map.shapes(10 * self.max_boxes)
+            ]
+            self._boxes_version = self.map.version
+        if not self._boxes:
+            return []
+        xy = np.array([(b.x, b.y) for b in self._boxes])
+        half = np.array([(b.length / 2, b.width / 2) for b in self._boxes])
+        gap = np.maximum(np.abs(xy - np.asarray(pos, dtype=np.float64)) - half, 0.0)
+        d = np.hypot(gap[:, 0], gap[:, 1])
+        order = [int(k) for k in np.argsort(d, kind="stable") if d[k] <= self.box_range]
+        return [self._boxes[k] for k in order[: self.max_boxes]]
