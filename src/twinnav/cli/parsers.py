@@ -18,6 +18,25 @@ SCENARIO_HELP = (
 )
 REALITY_HELP = "reality profile: ideal, default, harsh or a YAML file"
 MODEL_HELP = "policy file or run folder (default: the shipped model)"
+PLANNERS = ("astar", "none")
+PRODUCT_PLANNER = "none"  # twin, eval, demo: the best measured configuration (docs/PLANNER.md)
+SUITE_HELP = "a family of the public suite of unseen worlds, or all (docs/SUITE.md)"
+
+
+def _planner(s, default: str = PRODUCT_PLANNER) -> None:
+    s.add_argument(
+        "--planner", choices=PLANNERS, default=default,
+        help="astar: twin methods drive to subgoals of a global planner on a remembered map "
+        f"(default {default})",
+    )  # fmt: skip
+
+
+def _suite(s) -> None:
+    s.add_argument("--suite", type=v.text, default=None, help=SUITE_HELP)
+    s.add_argument(
+        "--worlds", type=v.eval_episodes, default=None,
+        help="suite worlds per family (eval: default 12; reproduce: default 2)",
+    )  # fmt: skip
 
 
 def _retrain_seconds(s, default: float | None) -> None:
@@ -47,6 +66,7 @@ def add_demo(sub) -> None:
     s.add_argument("--seed", type=v.seed, default=0)
     s.add_argument("--model", type=v.text, help=MODEL_HELP)
     _retrain_seconds(s, 45.0)
+    _planner(s)
     s.set_defaults(run="twinnav.cli.missions:demo")
 
 
@@ -115,7 +135,12 @@ def add_eval(sub) -> None:
     )
     s.add_argument("--method", choices=["td3", "td3dt", "hitl"], default="td3")
     s.add_argument("--scenario", action="append", type=v.text, help=SCENARIO_HELP + " (repeat)")
-    s.add_argument("--episodes", type=v.eval_episodes, default=10, help="episodes per scenario")
+    _suite(s)
+    _planner(s)
+    s.add_argument(
+        "--episodes", type=v.eval_episodes, default=None,
+        help="episodes per scenario (default 10; 1 per suite world)",
+    )  # fmt: skip
     s.add_argument("--seed", type=v.seed, default=0)
     s.add_argument("--model", type=v.text, help=MODEL_HELP)
     s.add_argument(
@@ -159,6 +184,7 @@ def add_twin(sub) -> None:
     s.add_argument("--no-token", action="store_true", help="no dashboard token (loopback only)")
     add_ros2_arguments(s, v.domain_id, v.interface)
     _retrain_seconds(s, None)
+    _planner(s)
     s.set_defaults(run="twinnav.cli.missions:twin")
 
 
@@ -178,6 +204,12 @@ def add_reproduce(sub) -> None:
     g.add_argument("--train", action="store_true", help="pre-train a model first")
     s.add_argument("--model", type=v.text, help="policy run folder (default: the shipped model)")
     s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
+    s.add_argument(
+        "--planner", choices=PLANNERS, default="astar",
+        help="astar (default): the twins with the planner beside the paper's methods; none: "
+        "only the paper's",
+    )  # fmt: skip
+    _suite(s)
     s.set_defaults(run="twinnav.cli.missions:reproduce")
 
 

@@ -25,6 +25,7 @@ from twinnav.experiments.missions import (
     run_mission,
     summarize_missions,
 )
+from twinnav.experiments.planner_report import per_family, suite_scenarios
 from twinnav.experiments.recording import MissionRecorder
 from twinnav.human.operators import KeyboardHuman, ScriptedHuman
 from twinnav.io import write_json
@@ -33,6 +34,7 @@ from twinnav.robots.reality import load_profile
 from twinnav.robots.robot_sim import ros2_setup
 from twinnav.sim.scenario import Scenario, load_scenario
 from twinnav.twin.modes import Mode
+from twinnav.twin.navigation import method_name
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
 
@@ -124,27 +126,43 @@ def train(args) -> int:
 # -- eval ---------------------------------------------------------------------------------------
 
 
-def evaluate(args) -> int:
-    scenarios = args.scenario or DEFAULT_EVAL_SCENARIOS
+def _eval_scenarios(args) -> list:
+    """The scenarios of ``eval``: --scenario's, then the --suite's worlds (default: the tests)."""
+    suite = getattr(args, "suite", None)
+    scenarios = list(args.scenario or ([] if suite else DEFAULT_EVAL_SCENARIOS))
     for sc in scenarios:
         load_scenario(sc)
+    if suite:
+        scenarios += suite_scenarios(suite, getattr(args, "worlds", None) or 12, args.seed)
+    return scenarios
+
+
+def evaluate(args) -> int:
+    scenarios = _eval_scenarios(args)
+    if getattr(args, "suite", None) and args.episodes is None:
+        args.episodes = 1  # one mission per suite world: the worlds are the samples
+    args.episodes = args.episodes or 10
     check_output_file(args.json, "--json")
     check_output_file(getattr(args, "log", None), "--log")
     if args.reality is not None:
         load_profile(args.reality)  # a bad profile fails here, before the model loads
     pre = load_pretrained(args.model)
     if args.method == "td3" and args.reality is None and args.robot == "sim":
-        res = summarize(run_episodes(pre.agent.act, scenarios, args.episodes, args.seed, pre.nav))
-        report = {"method": "td3", "world": "simulation", **res}
+        episodes = run_episodes(pre.agent.act, scenarios, args.episodes, args.seed, pre.nav)
+        report = {"method": "td3", "world": "simulation", **summarize(episodes)}
+        if getattr(args, "suite", None):
+            report["per_family"] = per_family(episodes, summarize)
     else:
         with _robot_setup(args) as ros2_config:
             reports = _eval_missions(args, pre, scenarios, ros2_config)
         report = {
-            "method": args.method,
+            "method": method_name(args.method, _planner(args)),
             "world": f"{args.robot}, reality {args.reality or 'default'}",
             **summarize_missions(reports),
             "missions": [r.to_dict() for r in reports],
         }
+        if getattr(args, "suite", None):
+            report["per_family"] = per_family(reports, summarize_missions)
     report["model"] = pre.source
     print(_table(report))
     if args.json:
@@ -162,8 +180,9 @@ def _eval_missions(args, pre, scenarios, ros2_config) -> list:
                 seed = args.seed + k
                 hooks = MissionHooks()
                 if runlog is not None:
-                    hooks.on_cycle = MissionRecorder(load_scenario(sc), runlog=runlog).on_cycle
-                    runlog.event({"mission": sc, "method": args.method, "seed": seed}, 0.0)
+                    world = sc if isinstance(sc, Scenario) else load_scenario(sc)
+                    hooks.on_cycle = MissionRecorder(world, runlog=runlog).on_cycle
+                    runlog.event({"mission": world.name, "method": args.method, "seed": seed}, 0.0)
                 human = make_operator(args.method, getattr(args, "operator", "scripted"), sc, seed)
                 rep = run_mission(
                     sc,
@@ -210,7 +229,8 @@ def _robot_setup(args):
 
 def _table(report: dict) -> str:
     lines = [f"{'scenario':14s} {'success':>8s} {'collision':>9s} {'timeout':>8s} {'travel s':>9s}"]
-    rows = list(report["per_scenario"].items()) + [("all", report)]
+    groups = report.get("per_family") or report["per_scenario"]  # the suite: per family
+    rows = list(groups.items()) + [("all", report)]
     for name, r in rows:
         t = r["mean_travel_time_s"]
         lines.append(
@@ -222,9 +242,14 @@ def _table(report: dict) -> str:
     )
 
 
+def _planner(args) -> str:
+    return "none" if args.method == "td3" else getattr(args, "planner", "none")
+
+
 def _settings(args):
     seconds = getattr(args, "retrain_seconds", None)
-    return TwinSettings(retrain=RetrainSettings(max_seconds=seconds)) if seconds else None
+    retrain = RetrainSettings(max_seconds=seconds) if seconds else RetrainSettings()
+    return TwinSettings(retrain=retrain, planner=_planner(args))
 
 
 def make_operator(method: str, teleop: str, scenario: str | Scenario, seed: int):

@@ -42,6 +42,7 @@ def run(
     retrain_seconds: float = 45.0,
     force: bool = False,
     retrain: RetrainSettings | None = None,
+    planner: str = "none",
 ) -> dict:
     """The demo mission into ``out``; a folder that holds a demo already needs ``force``.
 
@@ -81,7 +82,9 @@ def run(
             )
 
     try:
-        settings = TwinSettings(retrain=retrain or RetrainSettings(max_seconds=retrain_seconds))
+        settings = TwinSettings(
+            retrain=retrain or RetrainSettings(max_seconds=retrain_seconds), planner=planner
+        )
         rep = run_mission(
             sc,
             "hitl",
@@ -130,5 +133,6 @@ def main(args) -> int:
         model=args.model,
         retrain_seconds=args.retrain_seconds,
         force=getattr(args, "force", False),
+        planner=getattr(args, "planner", "none"),
     )
     return 0

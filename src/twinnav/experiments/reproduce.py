@@ -30,12 +30,15 @@ from twinnav.experiments.missions import (
     rehearsal_buffers,
     run_mission,
 )
+from twinnav.experiments.planner_report import comparison_section, family_of, reproduce_methods
+from twinnav.experiments.planner_report import suite_scenarios as _suite
 from twinnav.experiments.stats import mean_ci, wilson
 from twinnav.io import atomic_write, write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
 from twinnav.sim.render import Frame, draw, save_png
-from twinnav.sim.scenario import Box, Circle, load_scenario
+from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario
+from twinnav.twin.navigation import split_method
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
 
@@ -64,10 +67,11 @@ def _job(args):
     scenario, method, seed, reality = args
     pre = _WORKER["pre"]
     buffers = None
-    if method != "td3":
+    base = split_method(method)[0]  # "hitl+astar": the assisted twin with the planner
+    if base != "td3":
         buffers = pre.buffers or rehearsal_buffers(pre.agent, pre.nav, seed=seed)
     st = TwinSettings(retrain=RetrainSettings(max_seconds=_WORKER["retrain_seconds"]))
-    human = make_operator(method, "scripted", scenario, seed)
+    human = make_operator(base, "scripted", scenario, seed)
     rep = run_mission(
         scenario, method, pre, reality=reality, seed=seed, human=human, settings=st, buffers=buffers
     )
@@ -87,16 +91,24 @@ def run(
     scenarios=SCENARIOS,
     log=print,
     force: bool = False,
+    planner: str = "astar",
+    suite: str | None = None,
+    worlds: int = 2,
 ) -> dict:
-    """All missions into ``out``; a folder that holds a report already needs ``force``."""
+    """All missions into ``out``; a folder that holds a report already needs ``force``. With
+    ``planner`` "astar" the twins with the planner run beside the paper's methods; ``suite``
+    (a family or ``all``) replaces the scenes by ``worlds`` suite worlds per family."""
+    if suite is not None:
+        scenarios = _suite(suite, worlds)
+    methods = reproduce_methods(planner)
     out = check_inputs(out, model, reality, scenarios, force)
     out.mkdir(parents=True, exist_ok=True)
     seeds = seeds or (1 if quick else 3)
     retrain_seconds = retrain_seconds or (20.0 if quick else 60.0)
     workers = workers or max(1, len(os.sched_getaffinity(0)))
-    jobs = [(sc, m, s, reality) for s in range(seeds) for sc in scenarios for m in METHODS]
+    jobs = [(sc, m, s, reality) for s in range(seeds) for sc in scenarios for m in methods]
     log(
-        f"{len(jobs)} missions ({len(scenarios)} scenarios x {len(METHODS)} methods x {seeds} "
+        f"{len(jobs)} missions ({len(scenarios)} scenarios x {len(methods)} methods x {seeds} "
         f"seeds) on {workers} worker processes"
     )
     t0 = time.perf_counter()
@@ -107,25 +119,30 @@ def run(
         for d in pool.map(_job, jobs):
             missions.append(d)
             log(
-                f"[{time.perf_counter() - t0:6.0f} s] {d['scenario']:13s} {d['method']:6s} "
+                f"[{time.perf_counter() - t0:6.0f} s] {d['scenario']:13s} {d['method']:11s} "
                 f"seed {d['seed']}: {d['outcome']}"
             )
     results = {
         "quick": quick,
         "seeds": seeds,
         "reality": reality,
-        "scenarios": list(scenarios),
+        "scenarios": [sc.name if isinstance(sc, Scenario) else sc for sc in scenarios],
+        "suite": suite,
         "wall_s": time.perf_counter() - t0,
         "methods": {},
         "paper": PAPER,
     }
-    for m in METHODS:
+    for m in methods:
         results["methods"][m] = _method_stats([d for d in missions if d["method"] == m])
     results["missions"] = missions
-    figures = _figures(out, missions, scenarios, model)
+    shown = scenarios if suite is None else list(
+        {family_of(sc.name): sc for sc in reversed(scenarios)}.values()
+    )
+    figures = _figures(out, missions, shown, model)  # the suite: one world of each family
     results["figures"] = figures
     write_json(out / "results.json", results)
-    write_text(out / "README.md", _readme(results, figures))
+    section = comparison_section(missions, methods, "family" if suite else "scenario")
+    write_text(out / "README.md", _readme(results, figures) + "\n" + section)
     log(f"wrote {out / 'README.md'} and {out / 'results.json'} in {results['wall_s']:.0f} s")
     return results
 
@@ -135,7 +152,8 @@ def check_inputs(out, model, reality, scenarios, force: bool) -> Path:
     out = check_report_folder(out, REPORT_FILES, force)
     load_profile(reality)
     for sc in scenarios:
-        load_scenario(sc)
+        if not isinstance(sc, Scenario):
+            load_scenario(sc)
     load_pretrained(model)
     return out
 
@@ -308,7 +326,8 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
     # 2. trajectories of the three methods on each scene (seed 0)
     colours = {"td3": (200, 60, 40), "td3dt": (230, 140, 0), "hitl": (40, 150, 40)}
     for sc_name in scenarios:
-        sc = load_scenario(sc_name)
+        sc = sc_name if isinstance(sc_name, Scenario) else load_scenario(sc_name)
+        sc_name = sc.name
         paths = []
         for m in METHODS:
             d = next(
@@ -388,5 +407,8 @@ def main(args) -> int:
         model=model,
         reality=args.reality,
         force=force,
+        planner=getattr(args, "planner", "astar"),
+        suite=getattr(args, "suite", None),
+        worlds=getattr(args, "worlds", None) or 2,
     )
     return 0

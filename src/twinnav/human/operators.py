@@ -49,6 +49,8 @@ class ScriptedHuman:
 
     def notify(self, status: dict) -> None:
         self.teleop.notify(status)
+        if "path" in status:  # the twin's planned path (None without a planner)
+            self.operator.follow(status["path"])
         if "pose" not in status:
             return
         self._now = float(status["time"])

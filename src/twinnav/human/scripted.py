@@ -138,6 +138,7 @@ class ScriptedOperator:
         self.lookahead = float(lookahead)
         self._keys = key_table(linear, angular)
         self._rng = np.random.default_rng(seed)
+        self._given: tuple[np.ndarray, np.ndarray] | None = None  # the twin's path, arc lengths
         self.reset()
 
     # -- episode -------------------------------------------------------------------------------
@@ -176,6 +177,15 @@ class ScriptedOperator:
     def path(self) -> list[tuple[float, float]] | None:
         """The path [m] it is following, or None."""
         return None if self._path is None else [(float(x), float(y)) for x, y in self._path]
+
+    def follow(self, path) -> None:
+        """Follow ``path`` ([m] points, the twin's global planner's) while within REPLAN_DISTANCE
+        of it, instead of planning its own; None: plan its own. Kept across episodes."""
+        if path is None or len(path) < 2:
+            self._given = None
+            return
+        p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+        self._given = (p, np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T)))))
 
     # -- the control cycle -------------------------------------------------------------------------
 
@@ -298,6 +308,12 @@ class ScriptedOperator:
     # -- the path ----------------------------------------------------------------------------------
 
     def _update_path(self, x: float, y: float, goal: tuple[float, float], obstacles) -> None:
+        if self._given is not None:  # the twin's path, while the robot is on it
+            own = (self._path, self._cum)
+            self._path, self._cum = self._given
+            if self._distance_to_path(x, y)[0] <= REPLAN_DISTANCE:
+                return
+            self._path, self._cum = (None, None) if own[0] is self._given[0] else own
         seen = (goal, obstacles)
         if (
             self._path is not None

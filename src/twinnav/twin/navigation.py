@@ -96,8 +96,7 @@ class Navigator:
         movers = [
             (t.x, t.y, t.radius)
             for t in tracks
-            if t.is_moving
-            or (math.hypot(t.vx, t.vy) > MOVER_SPEED and t.radius < MOVER_RADIUS)
+            if t.is_moving or (math.hypot(t.vx, t.vy) > MOVER_SPEED and t.radius < MOVER_RADIUS)
         ]
         flags = moving_returns(pose, scan.angles, scan.ranges, movers) if movers else None
         changed = self.map.update(

@@ -1,0 +1,124 @@
+"""The twin's navigation (remembered map + planner + subgoal) on exact synthetic scans: a U stays
+closed while the robot is inside and sees only ahead, a walker is not remembered, the subgoal
+leads out of the U, the mirror carries the map's boxes, the method names carry the planner."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from twinnav_tests_twin_synth import make_scan
+
+from twinnav.envs.config import NavConfig
+from twinnav.robots.base import Odometry
+from twinnav.sim.geometry import clearance
+from twinnav.sim.scenario import Box, Circle
+from twinnav.twin.mirror import VirtualTwin
+from twinnav.twin.navigation import Navigator, method_name, split_method
+
+W, H = 20.0, 15.0
+# a U open to the left (towards x = 0): arms along y = 5 and y = 10, closed end at x = 12
+U = [Box(10.0, 5.0, 4.0, 0.3), Box(10.0, 10.0, 4.0, 0.3), Box(12.0, 7.5, 0.3, 5.3)]
+GOAL = (16.0, 7.5)
+
+
+def track(x, y, radius=0.3, vx=0.0, vy=0.0, moving=False):
+    return SimpleNamespace(x=x, y=y, radius=radius, vx=vx, vy=vy, is_moving=moving)
+
+
+def see(nav, pose, boxes=(), circles=(), angles=None, tracks=(), times=3):
+    for k in range(times):
+        scan, _ = make_scan(pose, circles, boxes, (W, H), angles=angles, stamp=0.1 * k)
+        nav.observe(scan, pose, tracks)
+
+
+def near_box(boxes, x, y, tol=0.15):
+    return any(abs(b.x - x) <= b.length / 2 + tol and abs(b.y - y) <= b.width / 2 + tol
+               for b in boxes)  # fmt: skip
+
+
+def test_a_u_seen_from_its_mouth_stays_closed_while_the_robot_is_inside():
+    nav = Navigator(W, H, GOAL, 0.7)
+    see(nav, (5.0, 7.5, 0.0), U)  # from outside the mouth: the whole inside of the U
+    inside = (11.0, 7.5, 0.0)
+    ahead = np.linspace(-math.pi / 4, math.pi / 4, 90)  # a 90 degree lidar: only the closed end
+    see(nav, inside, U, angles=ahead, times=10)
+    step = nav.step(inside[:2], now=1.0)
+    # both arms, out of view now, are still in the map and in the mirrored world
+    for x in (8.5, 9.5, 10.5):
+        assert near_box(step.boxes, x, 5.15) and near_box(step.boxes, x, 9.85), x
+    # the way to the goal leads out through the mouth, round an arm
+    assert step.path is not None and min(p[0] for p in step.path) < 8.0
+    assert step.subgoal[0] < inside[0]  # first back out, not into the closed end
+    assert step.progress > math.dist(inside[:2], GOAL) + 4.0  # the path, not the straight line
+
+
+def test_the_map_forgets_what_is_not_there_once_seen_through():
+    box = Box(6.0, 7.5, 1.0, 1.0)
+    nav = Navigator(W, H, GOAL, 0.7)
+    see(nav, (3.0, 7.5, 0.0), [box])
+    assert nav.map.occupied().any()
+    see(nav, (3.0, 7.5, 0.0), [], times=10)  # it was moved away: the beams see through
+    assert not nav.map.occupied().any()
+
+
+def test_a_moving_walker_is_not_remembered_but_a_still_one_is():
+    walker = Circle(6.0, 7.5, 0.3)
+    flagged, unflagged = Navigator(W, H, GOAL, 0.7), Navigator(W, H, GOAL, 0.7)
+    for k in range(6):  # it walks along y; scans see it at its place of the moment
+        c = Circle(6.0, 7.2 + 0.05 * k, 0.3)
+        scan, _ = make_scan((3.0, 7.5, 0.0), [c], [], (W, H), stamp=0.1 * k)
+        flagged.observe(scan, (3.0, 7.5, 0.0), [track(c.x, c.y, vy=0.5, moving=True)])
+        unflagged.observe(scan, (3.0, 7.5, 0.0), [])
+    assert not flagged.map.occupied().any()
+    assert unflagged.map.occupied().any()  # the same scans without the track: remembered
+    # a fast compact track not yet confirmed as moving counts as a mover for the map too
+    early = Navigator(W, H, GOAL, 0.7)
+    see(early, (3.0, 7.5, 0.0), circles=[walker], tracks=[track(6.0, 7.5, vx=0.5)])
+    assert not early.map.occupied().any()
+
+
+def test_the_goal_in_sight_is_the_subgoal_and_progress_is_the_distance():
+    nav = Navigator(W, H, GOAL, 0.7)
+    see(nav, (5.0, 7.5, 0.0), [])
+    step = nav.step((5.0, 7.5), now=0.0)
+    assert step.subgoal == pytest.approx(GOAL)
+    assert step.progress == pytest.approx(11.0, abs=0.05)
+
+
+def test_the_mirror_adds_map_boxes_and_drives_to_the_subgoal():
+    twin = VirtualTwin(W, H, GOAL, NavConfig())
+    odom = Odometry(0.0, 5.0, 7.5, 0.0, 0.0, 0.0)
+    twin.mirror([], odom)
+    assert twin.clearance == pytest.approx(5.0)  # only the arena's walls
+    wall = Box(6.5, 7.5, 0.2, 2.0)
+    twin.mirror([], odom, goal=(5.0, 12.0), map_boxes=[wall])
+    assert twin.clearance == pytest.approx(clearance(5.0, 7.5, W, H, [wall]), abs=1e-6)
+    assert twin.goal_distance == pytest.approx(4.5)
+    assert twin.scenario.goal == GOAL  # the mission's goal is unchanged
+
+
+def test_map_boxes_are_bounded_and_nearest_first():
+    boxes = [Box(2.0 + 1.5 * i, 3.0 + 4.0 * j, 0.4, 0.4) for i in range(11) for j in range(3)]
+    nav = Navigator(W, H, GOAL, 0.7, max_boxes=10, box_range=30.0)
+    for pose in ((1.0, 1.0, 0.0), (10.0, 1.0, 0.0), (19.0, 1.0, 0.0), (10.0, 14.0, 0.0)):
+        see(nav, pose, boxes)
+    got = nav.boxes((2.0, 3.0))
+    assert len(got) == 10 and len(nav.boxes((2.0, 3.0))) == 10
+    d = [math.hypot(b.x - 2.0, b.y - 3.0) for b in got]
+    assert d[0] < 0.5 and max(d) < 7.0
+
+
+def test_method_names_carry_the_planner():
+    assert split_method("td3dt+astar") == ("td3dt", "astar")
+    assert split_method("hitl") == ("hitl", "none")
+    assert method_name("hitl", "astar") == "hitl+astar" and method_name("td3", "none") == "td3"
+    with pytest.raises(ValueError, match="planner"):
+        split_method("td3dt+rrt")
+
+
+def test_runtime_rejects_an_unknown_planner():
+    from twinnav.twin.runtime import TwinRuntime, TwinSettings
+
+    with pytest.raises(ValueError, match="planner"):
+        TwinRuntime(None, W, H, GOAL, None, TwinSettings(method="td3", planner="rrt"))
