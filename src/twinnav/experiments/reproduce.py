@@ -135,8 +135,10 @@ def run(
     for m in methods:
         results["methods"][m] = _method_stats([d for d in missions if d["method"] == m])
     results["missions"] = missions
-    shown = scenarios if suite is None else list(
-        {family_of(sc.name): sc for sc in reversed(scenarios)}.values()
+    shown = (
+        scenarios
+        if suite is None
+        else list({family_of(sc.name): sc for sc in reversed(scenarios)}.values())
     )
     figures = _figures(out, missions, shown, model)  # the suite: one world of each family
     results["figures"] = figures

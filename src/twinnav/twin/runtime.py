@@ -142,8 +142,9 @@ class TwinRuntime:
         self.width, self.height = float(width), float(height)
         self.twin = VirtualTwin(width, height, self.goal, self.nav)
         self.navigator = (  # the remembered map and the planner (twin methods only)
-            Navigator(width, height, self.goal, self.nav.collision_distance,
-                      st.safety.retrain_clearance)  # fmt: skip
+            Navigator(
+                width, height, self.goal, self.nav.collision_distance, st.safety.retrain_clearance
+            )  # fmt: skip
             if st.planner == "astar" and st.method != "td3"
             else None
         )
