@@ -3,6 +3,7 @@
 One cycle = perception + tracking + mirroring + policy + the 1.5 s look-ahead safety check (the
 robot's own simulation step is excluded: a real robot runs by itself). Measured over the cycles of
 missions on ``test-dense`` with the ``default`` reality profile; retraining cycles excluded.
+Measured without a planner and with the A* planner on the remembered map, in the same run.
 """
 
 from __future__ import annotations
@@ -21,14 +22,15 @@ from twinnav.twin.runtime import TwinRuntime, TwinSettings
 CYCLES = 600
 
 
-def run(cycles: int = CYCLES, model: str | None = None, log=print) -> dict:
-    pre = load_pretrained(model)
-    sc = load_scenario("test-dense")
-    times = []
+def _cycles(pre, sc, cycles: int, planner: str) -> tuple[np.ndarray, np.ndarray, int]:
+    """Wall and thread-CPU times [ms] of ``cycles`` control cycles, and the missions they took."""
+    wall, cpu = [], []
     seed = 0
-    while len(times) < cycles:
+    while len(wall) < cycles:
         robot = SimulatedRobot(sc, "default", seed=seed, config=pre.nav)
-        st = TwinSettings(method="td3dt", max_steps=sc.max_steps, max_retrainings=0)
+        st = TwinSettings(
+            method="td3dt", max_steps=sc.max_steps, max_retrainings=0, planner=planner
+        )
         rt = TwinRuntime(
             robot,
             sc.width,
@@ -40,30 +42,47 @@ def run(cycles: int = CYCLES, model: str | None = None, log=print) -> dict:
             buffers=(None, None, None),
         )
         for _ in range(sc.max_steps):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             ended = rt.cycle()
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.thread_time() - c0
             if ended is not None:
                 break
-            times.append(dt)
+            wall.append(dt)
+            cpu.append(dc)
             robot.advance(st.control_dt)
-            if len(times) >= cycles:
+            if len(wall) >= cycles:
                 break
         seed += 1
-    ms = np.array(times[20:]) * 1e3  # the first cycles warm caches up
-    out = {
-        "scenario": "test-dense",
-        "reality": "default",
-        "cycles": int(len(ms)),
-        "cycle_p50_ms": float(np.percentile(ms, 50)),
-        "cycle_p99_ms": float(np.percentile(ms, 99)),
-        "cycle_max_ms": float(ms.max()),
-        "missions": seed,
-    }
-    log(
-        f"control cycle on test-dense: p50 {out['cycle_p50_ms']:.2f} ms, p99 "
-        f"{out['cycle_p99_ms']:.2f} ms over {out['cycles']} cycles (targets 5 / 20 ms)"
-    )
+    # the first cycles warm caches up
+    return np.array(wall[20:]) * 1e3, np.array(cpu[20:]) * 1e3, seed
+
+
+def run(cycles: int = CYCLES, model: str | None = None, log=print) -> dict:
+    """Cycle latency without a planner (the top-level figures) and with ``planner="astar"``
+    (the remembered map, A* and the subgoal every cycle) in the same run, one after the other."""
+    pre = load_pretrained(model)
+    sc = load_scenario("test-dense")
+    out = {"scenario": "test-dense", "reality": "default"}
+    for planner in ("none", "astar"):
+        ms, cpu, missions = _cycles(pre, sc, cycles, planner)
+        fig = {
+            "cycles": int(len(ms)),
+            "cycle_p50_ms": float(np.percentile(ms, 50)),
+            "cycle_p99_ms": float(np.percentile(ms, 99)),
+            "cycle_max_ms": float(ms.max()),
+            "cycle_cpu_p50_ms": float(np.percentile(cpu, 50)),
+            "cycle_cpu_p99_ms": float(np.percentile(cpu, 99)),
+            "missions": missions,
+        }
+        if planner == "none":
+            out.update(fig)
+        else:
+            out["planner_astar"] = fig
+        log(
+            f"control cycle on test-dense, planner {planner}: p50 {fig['cycle_p50_ms']:.2f} ms, "
+            f"p99 {fig['cycle_p99_ms']:.2f} ms (CPU p50 {fig['cycle_cpu_p50_ms']:.2f}, p99 "
+            f"{fig['cycle_cpu_p99_ms']:.2f} ms) over {fig['cycles']} cycles (targets 5 / 20 ms)"
+        )
     return out
 
 

@@ -91,7 +91,7 @@ def run(
     scenarios=SCENARIOS,
     log=print,
     force: bool = False,
-    planner: str = "astar",
+    planner: str = "none",
     suite: str | None = None,
     worlds: int = 2,
 ) -> dict:
