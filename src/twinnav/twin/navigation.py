@@ -31,6 +31,9 @@ MOVER_RADIUS = 0.6  # [m] the largest track radius counted as a possible mover
 # A real lidar has spurious returns (dust; the ``default`` reality: 0.5 % of the beams) at random
 # ranges: one hit must not make a cell occupied. Two sweeps' hits on the same cell do.
 MAP_CONFIG = OccupancyConfig(occupied_above=1.2)
+# [m] A subgoal nearer than this (line of sight is short inside a dense field) is moved on along
+# the path: a policy trained to reach far goals dithers, even reverses, at a goal close by.
+MIN_SUBGOAL = 1.5
 # [m] The path keeps this beyond the clearance rule of the safety check (1.0 m by default): a
 # path that grazes obstacles at the collision distance would halt the robot at every pass.
 PATH_MARGIN = 0.05
@@ -64,7 +67,8 @@ class NavStep:
 class Navigator:
     """The remembered map and the planner of one mission in a ``width`` x ``height`` arena; the
     path keeps ``keep_clearance`` (the safety check's clearance rule) plus PATH_MARGIN, at least
-    ``collision_distance`` plus 0.1 m."""
+    ``collision_distance`` plus 0.1 m; where no such path exists, a second planner (``tight``)
+    looks for one that keeps only the collision distance plus 0.1 m."""
 
     def __init__(
         self,
@@ -84,6 +88,11 @@ class Navigator:
         margin = max(0.1, keep_clearance + PATH_MARGIN - collision_distance)
         cfg = planner_config or PlannerConfig(collision_distance=collision_distance, margin=margin)
         self.planner = GlobalPlanner(self.map.spec, cfg)
+        # where no way keeps the clearance rule (a dense field, a narrow door): the planner's own
+        # inflation, the collision distance plus 0.1 m; the look-ahead still guards every step
+        tight = PlannerConfig(collision_distance=collision_distance, margin=0.1)
+        self.tight = GlobalPlanner(self.map.spec, tight) if tight.margin < cfg.margin else None
+        self._active = self.planner
         self.max_boxes, self.box_range = int(max_boxes), float(box_range)
         self._boxes: list[Box] = []
         self._boxes_version = -1
@@ -104,26 +113,48 @@ class Navigator:
         )
         if changed:
             self.planner.set_map(self.map.occupied())
+            if self.tight is not None:
+                self.tight.set_map(self.map.occupied())
         return changed
 
     def step(self, pos: tuple[float, float], now: float) -> NavStep:
         """The subgoal, path and mirror boxes for a robot at ``pos`` [m] at time ``now`` [s]."""
-        ps = self.planner.step((float(pos[0]), float(pos[1])), self.goal, now)
+        here = (float(pos[0]), float(pos[1]))
+        ps, self._active = self.planner.step(here, self.goal, now), self.planner
+        if ps.path is None and self.tight is not None:
+            ps, self._active = self.tight.step(here, self.goal, now), self.tight
         if ps.replanned:
             self.replans += 1
         if ps.path is None or ps.subgoal is None:
             subgoal, progress = self.goal, math.dist(pos, self.goal)
         else:
-            subgoal, progress = ps.subgoal, self.remaining(pos)
+            subgoal, progress = self._far_enough(here, ps.subgoal), self.remaining(pos)
         self.last = NavStep(subgoal, ps.path, ps.replanned, progress, tuple(self.boxes(pos)))
         return self.last
 
+    def _far_enough(self, pos: tuple[float, float], subgoal: tuple[float, float]):
+        """``subgoal``, or if nearer than MIN_SUBGOAL (and not the goal) the first point along
+        the path past the robot's projection that is MIN_SUBGOAL away (the goal at the latest)."""
+        if math.dist(pos, subgoal) >= MIN_SUBGOAL or math.dist(subgoal, self.goal) < 1e-6:
+            return subgoal
+        path = self._active.path
+        i, here, _ = self._active._project(pos)
+        for nxt in path[i + 1 :]:
+            seg = math.dist(here, nxt)
+            for k in range(1, int(seg / 0.1) + 1):
+                t = k * 0.1 / seg
+                p = (here[0] + t * (nxt[0] - here[0]), here[1] + t * (nxt[1] - here[1]))
+                if math.dist(pos, p) >= MIN_SUBGOAL:
+                    return p
+            here = nxt
+        return self.goal
+
     def remaining(self, pos: tuple[float, float]) -> float:
         """[m] from ``pos`` to its projection on the path, then along the path to its end."""
-        path = self.planner.path
+        path = self._active.path
         if not path:
             return math.dist(pos, self.goal)
-        i, proj, off = self.planner._project((float(pos[0]), float(pos[1])))
+        i, proj, off = self._active._project((float(pos[0]), float(pos[1])))
         rest = (proj, *path[i + 1 :])
         return off + sum(math.dist(a, b) for a, b in zip(rest[:-1], rest[1:], strict=True))
 
