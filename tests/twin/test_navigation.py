@@ -122,3 +122,37 @@ def test_runtime_rejects_an_unknown_planner():
 
     with pytest.raises(ValueError, match="planner"):
         TwinRuntime(None, W, H, GOAL, None, TwinSettings(method="td3", planner="rrt"))
+
+
+def test_a_door_too_narrow_for_the_clearance_rule_is_planned_by_the_tight_planner():
+    # a wall across the arena at x = 10 with a 2.0 m door (1.74 m <= door < 2.24 m)
+    wall = [Box(10.0, 3.25, 0.3, 6.5), Box(10.0, 11.75, 0.3, 6.5)]
+    nav = Navigator(W, H, GOAL, 0.7)
+    for pose in ((5.0, 7.5, 0.0), (5.0, 3.0, 0.0), (5.0, 12.0, 0.0)):
+        see(nav, pose, wall)
+    step = nav.step((5.0, 7.5), now=1.0)
+    assert nav.planner.path is None  # no way keeps 1.05 m
+    assert step.path is not None and any(abs(p[1] - 7.5) < 1.0 for p in step.path)
+    assert step.progress == pytest.approx(nav.remaining((5.0, 7.5)))
+
+
+def test_a_subgoal_is_never_nearer_than_min_subgoal_unless_it_is_the_goal():
+    from twinnav.twin.navigation import MIN_SUBGOAL
+
+    rng = np.random.default_rng(1)
+    circles = [Circle(float(x), float(y), 0.4) for x, y in rng.uniform((6, 2), (14, 13), (25, 2))]
+    circles = [c for c in circles if math.dist((c.x, c.y), GOAL) > 1.5]
+    nav = Navigator(W, H, GOAL, 0.7)
+    pose = (4.0, 7.5, 0.0)
+    see(nav, pose, circles=circles)
+    checked = 0
+    for k in range(40):
+        step = nav.step(pose[:2], now=0.1 * k)
+        if step.path is None:
+            break
+        d = math.dist(pose[:2], step.subgoal)
+        assert d >= MIN_SUBGOAL - 1e-6 or step.subgoal == pytest.approx(GOAL), d
+        checked += 1
+        pose = (pose[0] + 0.3 * (step.subgoal[0] - pose[0]) / max(d, 1e-9),
+                pose[1] + 0.3 * (step.subgoal[1] - pose[1]) / max(d, 1e-9), 0.0)  # fmt: skip
+    assert checked > 5
