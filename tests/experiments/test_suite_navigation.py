@@ -47,6 +47,8 @@ def test_planner_and_suite_options_parse():
         args = _parse(cmd + ["--planner", "astar"])
         assert args.planner == "astar"
     assert _parse(["reproduce", "--out", "x"]).planner == "astar"  # beside the paper's methods
+    for cmd in (["twin"], ["demo"], ["eval"]):  # the product's default: the measured best
+        assert _parse(cmd).planner == "astar"
     args = _parse(["eval", "--suite", "u-trap", "--worlds", "3"])
     assert (args.suite, args.worlds) == ("u-trap", 3)
     with pytest.raises(SystemExit):

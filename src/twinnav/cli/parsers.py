@@ -19,7 +19,7 @@ SCENARIO_HELP = (
 REALITY_HELP = "reality profile: ideal, default, harsh or a YAML file"
 MODEL_HELP = "policy file or run folder (default: the shipped model)"
 PLANNERS = ("astar", "none")
-PRODUCT_PLANNER = "none"  # twin, eval, demo: the best measured configuration (docs/PLANNER.md)
+PRODUCT_PLANNER = "astar"  # twin, eval, demo: the best measured configuration (docs/PLANNER.md)
 SUITE_HELP = "a family of the public suite of unseen worlds, or all (docs/SUITE.md)"
 
 
