@@ -1,4 +1,4 @@
-"""``twinnav train``, ``eval``, ``export`` and ``bench``: checks, then the experiments layer."""
+"""``twinnav train``, ``eval``, ``export``, ``import-sb3``, ``bench``: checks, then experiments."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import importlib
 
 import torch
 
+from twinnav.agent.sb3_import import import_sb3_td3
 from twinnav.cli.checks import check_outputs, check_reality, check_scenarios
 from twinnav.errors import UserError
 from twinnav.experiments import commands
@@ -57,6 +58,14 @@ def export(args) -> int:
     """Export the actor to ONNX (checks the output file first)."""
     check_outputs(args, files=("onnx",))
     return commands.export(args)
+
+
+def import_sb3(args) -> int:
+    """An SB3 TD3 archive's actor as a policy file (checks the output file first)."""
+    check_outputs(args, files=("out",))
+    out = import_sb3_td3(args.archive, args.out)
+    print(f"wrote {out} (the actor of {args.archive}; use it with --model)")
+    return 0
 
 
 def bench(args) -> int:

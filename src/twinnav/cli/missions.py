@@ -10,6 +10,7 @@ from twinnav.errors import UserError
 from twinnav.experiments import commands
 from twinnav.experiments import demo as demo_command
 from twinnav.experiments import reproduce as reproduce_command
+from twinnav.experiments import sweep as sweep_command
 from twinnav.robots import robot_sim as robot_sim_command
 
 
@@ -18,7 +19,7 @@ def twin(args) -> int:
     check_scenarios(args.scenario)
     check_reality(args.reality)
     check_outputs(args, files=("gif", "json", "log"))
-    if args.dashboard or (args.teleop == "web" and args.method == "hitl"):
+    if args.dashboard or (args.operator == "web" and args.method == "hitl"):
         check_port_free(args.host, args.port)
     return commands.twin(args)
 
@@ -42,6 +43,12 @@ _ROBOT_SIM_VALUES = {
     "seed": values.seed, "domain_id": values.domain_id, "interface": values.interface,
     "rate": values.rate_hz, "duration": values.seconds, "status_every": values.seconds,
 }  # fmt: skip
+
+
+def sweep(args) -> int:
+    """Train and evaluate a grid of runs (checks the output folder first)."""
+    check_outputs(args, folders=("out",))
+    return sweep_command.main(args)
 
 
 def robot_sim(args) -> int:

@@ -59,8 +59,8 @@ def add_demo(sub) -> None:
     s.add_argument("--force", action="store_true", help="overwrite a report already in --out")
     s.add_argument("--scenario", default="test-static", type=v.text, help=SCENARIO_HELP)
     s.add_argument(
-        "--teleop", choices=["scripted", "keyboard"], default="scripted",
-        help="keyboard: you are the operator",
+        "--operator", "--teleop", dest="operator", choices=["scripted", "keyboard"],
+        default="scripted", help="who assists retraining; keyboard: you are the operator",
     )  # fmt: skip
     s.add_argument("--reality", default="default", type=v.text, help=REALITY_HELP)
     s.add_argument("--seed", type=v.seed, default=0)
@@ -148,7 +148,10 @@ def add_eval(sub) -> None:
         help=REALITY_HELP + "; with it, td3 drives a simulated physical robot on raw scans",
     )  # fmt: skip
     s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
-    s.add_argument("--operator", choices=["scripted", "keyboard"], default="scripted")
+    s.add_argument(
+        "--operator", "--teleop", dest="operator", choices=["scripted", "keyboard"],
+        default="scripted", help="who assists retraining with --method hitl",
+    )  # fmt: skip
     s.add_argument("--json", type=v.text, help="write the report to this JSON file")
     s.add_argument("--log", type=v.text, help="record the missions to this MCAP file")
     _retrain_seconds(s, None)
@@ -169,9 +172,26 @@ def add_twin(sub) -> None:
     s.add_argument("--model", type=v.text, help=MODEL_HELP)
     s.add_argument("--robot", choices=["sim", "irsim", "ros2"], default="sim")
     s.add_argument(
-        "--teleop", choices=["scripted", "keyboard", "web"], default="scripted",
-        help="who assists retraining with --method hitl",
+        "--operator", "--teleop", dest="operator",
+        choices=["scripted", "keyboard", "web", "ros2"], default="scripted",
+        help="who assists retraining with --method hitl; ros2: a geometry_msgs/Twist on "
+        "<namespace>/twin/teleop (teleop_twist_keyboard or teleop_twist_joy, remapped)",
     )  # fmt: skip
+    s.add_argument("--publish", action="store_true",
+                   help="publish twin/markers, twin/mode, twin/path and /tf on ROS 2 for a "
+                   "simulated robot too (always on with --robot ros2)")  # fmt: skip
+    s.add_argument("--map", metavar="FILE.yaml|ros", type=v.text,
+                   help="the known world from a ROS map: a map_server YAML + PGM (SLAM Toolbox's "
+                   "save) or `ros` for the latched nav_msgs/OccupancyGrid on /map")  # fmt: skip
+    s.add_argument(
+        "--start",
+        metavar="X,Y,YAW",
+        type=v.text,
+        help="with --map: the robot's start pose in the map frame (default 0,0,0)",
+    )
+    s.add_argument("--goal", metavar="X,Y|ros", type=v.text,
+                   help="the goal in the map frame, or `ros`: the next goal_pose (rviz2's 2D "
+                   "Goal Pose); with --map the default is ros")  # fmt: skip
     s.add_argument("--gif", type=v.text, help="write an animated GIF of the mission")
     s.add_argument("--json", type=v.text, help="write the mission report as JSON")
     s.add_argument("--log", type=v.text, help="record the mission to this MCAP file")
@@ -210,7 +230,38 @@ def add_reproduce(sub) -> None:
         "only the paper's",
     )  # fmt: skip
     _suite(s)
+    s.add_argument(
+        "--operator", "--teleop", dest="operator", choices=["scripted"], default="scripted",
+        help="who assists hitl: the scripted operator, so the comparison is reproducible",
+    )  # fmt: skip
+    _execution_arguments(s)
     s.set_defaults(run="twinnav.cli.missions:reproduce")
+
+
+def _execution_arguments(s) -> None:
+    """--workers / --ray: where the tasks run (docs/CLUSTER.md)."""
+    g = s.add_mutually_exclusive_group()
+    g.add_argument(
+        "--workers", type=v.workers, default=None, help="local worker processes (default: cores)"
+    )
+    g.add_argument("--ray", metavar="ADDRESS", type=v.text, help="run on Ray: an address or auto")
+
+
+def add_sweep(sub) -> None:
+    s = sub.add_parser(
+        "sweep",
+        help="train a grid (seeds x TD3 config overrides) and evaluate each run",
+        description="Train and evaluate every run of SWEEP.yaml (docs/CLUSTER.md); one folder "
+        "per run, summary.{csv,json,md} and sweep.png; finished runs are kept, interrupted ones "
+        "resume from their checkpoint.",
+    )
+    s.add_argument("sweep", metavar="SWEEP.yaml", type=v.text, help="the sweep file")
+    s.add_argument("--out", required=True, type=v.text, help="output folder")
+    s.add_argument(
+        "--max-retries", type=v.retries, default=2, help="retries of a lost run (default 2)"
+    )
+    _execution_arguments(s)
+    s.set_defaults(run="twinnav.cli.missions:sweep")
 
 
 def add_robot_sim(sub) -> None:
@@ -231,22 +282,57 @@ def add_export(sub) -> None:
     s.set_defaults(run="twinnav.cli.learning:export")
 
 
+def add_import_sb3(sub) -> None:
+    s = sub.add_parser(
+        "import-sb3",
+        help="turn a stable-baselines3 TD3 model.zip into a policy file for --model",
+        description="Read only the actor's weights of an SB3 TD3 archive (nothing is unpickled) "
+        "and write them as a twinnav policy file that twin, eval and export accept.",
+    )
+    s.add_argument("archive", type=v.text, help="the SB3 model .zip (TD3 MlpPolicy, 2 ReLU layers)")
+    s.add_argument("--out", required=True, type=v.text, help="output policy .safetensors file")
+    s.set_defaults(run="twinnav.cli.learning:import_sb3")
+
+
 def add_bench(sub) -> None:
     s = sub.add_parser("bench", help="measure speed against the peers (prints figures)")
     s.add_argument(
         "what",
-        choices=["sim", "td3", "twin", "retrain", "ros2"],
+        choices=["sim", "td3", "twin", "retrain", "ros2", "cluster"],
         help="sim: simulator vs IR-SIM; td3: updates/s vs stable-baselines3; twin: "
-        "control-cycle latency; retrain: hitl vs td3dt; ros2: DDS latency",
+        "control-cycle latency; retrain: hitl vs td3dt; ros2: DDS latency; cluster: Ray vs "
+        "the pool",
     )
     s.add_argument("--json", type=v.text, help="also write the figures to this JSON file")
     s.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     s.set_defaults(run="twinnav.cli.learning:bench")
 
 
+def add_log(sub) -> None:
+    s = sub.add_parser(
+        "log",
+        help="inspect, repair or draw an MCAP run log; the Foxglove layout",
+        description="info: size, completeness, time range and topics. repair: write what is "
+        "readable as a new complete file with summary and footer (default FILE.repaired.mcap). "
+        "preview: a PNG of what the log holds (matplotlib, not Foxglove). layout: the shipped "
+        "Foxglove layout's path, or a copy with --out. docs/FOXGLOVE.md.",
+    )
+    s.add_argument("action", choices=["info", "repair", "preview", "layout"])
+    s.add_argument("file", nargs="?", default=None, type=v.text, help="an MCAP run log")
+    s.add_argument("-o", "--out", type=v.text, help="the output file (repair, preview, layout)")
+    s.add_argument("--force", action="store_true", help="overwrite the output file")
+    s.add_argument(
+        "--at",
+        type=v.real(0.0, 1e9, lo_open=False),
+        default=None,
+        help="preview: seconds into the log to draw (default: the first retraining)",
+    )
+    s.set_defaults(run="twinnav.cli.logs:log")
+
+
 COMMANDS = (
     add_demo, add_scenarios, add_sim, add_train, add_eval, add_twin, add_reproduce, add_robot_sim,
-    add_export, add_bench,
+    add_sweep, add_export, add_import_sb3, add_bench, add_log,
 )  # fmt: skip
 
 

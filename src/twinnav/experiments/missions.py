@@ -145,12 +145,14 @@ def run_mission(
     hooks: MissionHooks | None = None,
     ros2_config=None,
     connect_timeout_s: float = ROS2_CONNECT_TIMEOUT_S,
+    ros2_link=None,
 ) -> MissionReport:
     """One mission of ``method`` (td3, td3dt, hitl) with a fresh copy of the pre-trained model.
 
     ``robot`` is sim, irsim or ros2 (``ros2_config`` says where; ``None``: the defaults);
     ``buffers`` default to the model's own or a rehearsal; ``measure_forgetting`` runs the
-    regression set before and after a retraining.
+    regression set before and after a retraining. ``ros2_link``: a connected ``Ros2Robot`` to
+    drive (the caller closes it), instead of connecting from ``ros2_config``.
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     method, planner = split_method(method)  # "td3dt+astar": td3dt with the planner
@@ -169,6 +171,7 @@ def run_mission(
         nav=pre.nav,
         ros2_config=ros2_config,
         connect_timeout_s=connect_timeout_s,
+        ros2_link=ros2_link,
     ) as phys:
         st = settings or TwinSettings()
         changes = {"method": method, "max_steps": sc.max_steps}
