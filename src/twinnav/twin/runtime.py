@@ -180,6 +180,12 @@ class TwinRuntime:
         return self.settings
 
     @property
+    def occupancy(self):
+        """The remembered map (an ``OccupancyMap``) with a planner, else None (mission logs
+        record it on ``/twin/map``)."""
+        return self.navigator.map if self.navigator is not None else None
+
+    @property
     def link(self) -> Link:
         """The robot's data as the last cycle saw it: ok, waiting, stale or lost."""
         return self.watch.link
