@@ -36,13 +36,16 @@ from twinnav.experiments.missions import (
     rehearsal_buffers,
     run_mission,
 )
+from twinnav.experiments.planner_report import comparison_section, family_of, reproduce_methods
+from twinnav.experiments.planner_report import suite_scenarios as _suite
 from twinnav.experiments.stats import mean_ci, wilson
 from twinnav.human.operators import make_operator
 from twinnav.io import atomic_write, write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
 from twinnav.sim.render import Frame, draw, save_png
-from twinnav.sim.scenario import Box, Circle, load_scenario
+from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario
+from twinnav.twin.navigation import split_method
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
 
@@ -64,10 +67,11 @@ def mission_task(inputs: dict, workdir) -> dict:
     scenario, method, seed = inputs["scenario"], inputs["method"], inputs["seed"]
     pre = worker_cache(("pretrained", inputs["model"]), lambda: load_pretrained(inputs["model"]))
     buffers = None
-    if method != "td3":
+    base = split_method(method)[0]  # "hitl+astar": the assisted twin with the planner
+    if base != "td3":
         buffers = pre.buffers or rehearsal_buffers(pre.agent, pre.nav, seed=seed)
     st = TwinSettings(retrain=RetrainSettings(max_seconds=inputs["retrain_seconds"]))
-    human = make_operator(method, "scripted", scenario, seed)
+    human = make_operator(base, "scripted", scenario, seed)
     rep = run_mission(
         scenario,
         method,
@@ -94,9 +98,17 @@ def run(
     scenarios=SCENARIOS,
     log=print,
     force: bool = False,
+    planner: str = "none",
+    suite: str | None = None,
+    worlds: int = 2,
     backend=None,
 ) -> dict:
-    """All missions into ``out``; a folder that holds a report already needs ``force``."""
+    """All missions into ``out``; a folder that holds a report already needs ``force``. With
+    ``planner`` "astar" the twins with the planner run beside the paper's methods; ``suite``
+    (a family or ``all``) replaces the scenes by ``worlds`` suite worlds per family."""
+    if suite is not None:
+        scenarios = _suite(suite, worlds)
+    methods = reproduce_methods(planner)
     out = check_inputs(out, model, reality, scenarios, force)
     out.mkdir(parents=True, exist_ok=True)
     seeds = seeds or (1 if quick else 3)
@@ -106,7 +118,7 @@ def run(
     model = str(model) if model else None
     tasks = [
         Task(
-            f"{sc}/{m}/{s}",
+            f"{sc.name if isinstance(sc, Scenario) else sc}/{m}/{s}",
             "twinnav.experiments.reproduce:mission_task",
             {
                 "scenario": sc,
@@ -119,10 +131,10 @@ def run(
         )  # fmt: skip
         for s in range(seeds)
         for sc in scenarios
-        for m in METHODS
+        for m in methods
     ]
     log(
-        f"{len(tasks)} missions ({len(scenarios)} scenarios x {len(METHODS)} methods x {seeds} "
+        f"{len(tasks)} missions ({len(scenarios)} scenarios x {len(methods)} methods x {seeds} "
         f"seeds) on {backend.describe()}"
     )
     t0 = time.perf_counter()
@@ -131,7 +143,7 @@ def run(
         if o.status == "ok":
             d = o.result
             log(
-                f"[{time.perf_counter() - t0:6.0f} s] {d['scenario']:13s} {d['method']:6s} "
+                f"[{time.perf_counter() - t0:6.0f} s] {d['scenario']:13s} {d['method']:11s} "
                 f"seed {d['seed']}: {d['outcome']} ({o.worker.get('host')}:{o.worker.get('pid')})"
             )
 
@@ -142,20 +154,27 @@ def run(
         "quick": quick,
         "seeds": seeds,
         "reality": reality,
-        "scenarios": list(scenarios),
+        "scenarios": [sc.name if isinstance(sc, Scenario) else sc for sc in scenarios],
+        "suite": suite,
         "wall_s": time.perf_counter() - t0,
         "methods": {},
         "paper": PAPER,
         "backend": backend.describe(),
         "retried": retry_report(outcomes),
     }
-    for m in METHODS:
+    for m in methods:
         results["methods"][m] = _method_stats([d for d in missions if d["method"] == m])
     results["missions"] = missions
-    figures = _figures(out, missions, scenarios, model)
+    shown = (
+        scenarios
+        if suite is None
+        else list({family_of(sc.name): sc for sc in reversed(scenarios)}.values())
+    )
+    figures = _figures(out, missions, shown, model)  # the suite: one world of each family
     results["figures"] = figures
     write_json(out / "results.json", results)
-    write_text(out / "README.md", _readme(results, figures))
+    section = comparison_section(missions, methods, "family" if suite else "scenario")
+    write_text(out / "README.md", _readme(results, figures) + "\n" + section)
     for line in results["retried"]:
         log(f"retried: {line}")
     log(f"wrote {out / 'README.md'} and {out / 'results.json'} in {results['wall_s']:.0f} s")
@@ -167,7 +186,8 @@ def check_inputs(out, model, reality, scenarios, force: bool) -> Path:
     out = check_report_folder(out, REPORT_FILES, force)
     load_profile(reality)
     for sc in scenarios:
-        load_scenario(sc)
+        if not isinstance(sc, Scenario):
+            load_scenario(sc)
     load_pretrained(model)
     return out
 
@@ -348,7 +368,8 @@ def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
     # 2. trajectories of the three methods on each scene (seed 0)
     colours = {"td3": (200, 60, 40), "td3dt": (230, 140, 0), "hitl": (40, 150, 40)}
     for sc_name in scenarios:
-        sc = load_scenario(sc_name)
+        sc = sc_name if isinstance(sc_name, Scenario) else load_scenario(sc_name)
+        sc_name = sc.name
         paths = []
         for m in METHODS:
             d = next(
@@ -429,6 +450,9 @@ def main(args) -> int:
         model=model,
         reality=args.reality,
         force=force,
+        planner=getattr(args, "planner", "astar"),
+        suite=getattr(args, "suite", None),
+        worlds=getattr(args, "worlds", None) or 2,
         backend=backend,
     )
     return 0
