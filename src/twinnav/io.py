@@ -1,4 +1,8 @@
-"""Atomic file writes: a temp file in the same folder, flushed to disk, then renamed over."""
+"""Atomic file writes: a temp file in the same folder, flushed to disk, then renamed over.
+
+The file gets the mode a plain ``open`` would give it (0o666 less the process umask), not the
+0o600 of the temp file.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,20 @@ import json
 import os
 import tempfile
 from pathlib import Path
+
+
+def _umask() -> int:
+    """The process umask, read from /proc where it can be (setting it to read it is racy)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @contextlib.contextmanager
@@ -23,6 +41,7 @@ def atomic_write(path: str | Path, mode: str = "wb"):
             yield f
             f.flush()
             os.fsync(f.fileno())
+            os.chmod(f.fileno(), 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

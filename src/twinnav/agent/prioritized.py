@@ -128,6 +128,15 @@ class PrioritizedBuffer:
         """Largest priority set so far (1.0 before any); new transitions get it."""
         return self._max_priority
 
+    def priority_stats(self) -> tuple[float, float]:
+        """Mean and largest priority over the stored transitions ((0, 0) when empty); the mean
+        is the sum tree's total over the count, the maximum a scan of the used slots."""
+        n = len(self)
+        if n == 0:
+            return 0.0, 0.0
+        leaves = self._leaves[: self._stop()]
+        return self._sum.total() / n, float(leaves.max())
+
     def priorities(self, indices: ArrayLike) -> np.ndarray:
         """Stored priorities ``p_i`` (after the alpha power) at slots ``indices``; 0 if empty."""
         idx = np.asarray(indices)

@@ -6,20 +6,20 @@ gradient updates per environment step, each on a batch drawn from both buffers (
 default). The baseline performs as many updates after an episode as the episode had steps; with
 ``utd = 1`` the count is the same, interleaved with collection instead of after it.
 
-A run folder holds ``metrics.csv`` (one row per finished episode), ``eval.csv`` (periodic
-deterministic evaluation on the test scenarios), ``rewards.png`` (the paper's training figure)
-and checkpoints (see :mod:`twinnav.agent.checkpoint`), written every ``checkpoint_every``
-episodes and every ``checkpoint_minutes`` of wall time. A folder that already holds a run is
-refused unless ``resume=True`` (continue from the newest valid checkpoint, logs cut back to it)
-or ``restart=True`` (the old run is moved aside); see :mod:`twinnav.agent.runfolder`.
+A run folder holds ``metrics.csv`` (one row per finished episode, with the learning statistics
+of :mod:`twinnav.agent.trainlog`), ``eval.csv`` (periodic deterministic evaluation on the test
+scenarios), ``tb/`` (the same as TensorBoard scalars, with the ``tb`` extra), ``rewards.png``
+(the paper's training figure) and checkpoints (see :mod:`twinnav.agent.checkpoint`), written
+every ``checkpoint_every`` episodes and every ``checkpoint_minutes`` of wall time. A folder that
+already holds a run is refused unless ``resume=True`` (continue from the newest valid
+checkpoint, logs cut back to it) or ``restart=True`` (the old run is moved aside); see
+:mod:`twinnav.agent.runfolder`.
 ``best/`` holds the agent (no buffers) at its best periodic evaluation on the training scenario.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import importlib.util
 import math
 import sys
 import time
@@ -33,13 +33,15 @@ import torch
 from twinnav.agent.buffers import MixedSampler, PrioritizedBuffer, ReplayBuffer
 from twinnav.agent.checkpoint import Checkpoint, save_checkpoint
 from twinnav.agent.config import TD3Config, check_fits_machine
+from twinnav.agent.progress import TrainProgress
 from twinnav.agent.runfolder import newest_valid_checkpoint, prepare_run_folder, truncate_log
 from twinnav.agent.td3 import TD3
+from twinnav.agent.trainlog import EVAL_HEADER, METRICS_HEADER, TrainLog, plot_rewards
 from twinnav.envs.config import NavConfig
 from twinnav.envs.rollout import run_episodes, summarize
 from twinnav.envs.vector import LidarNavVectorEnv
 from twinnav.errors import CheckpointError, ConfigError
-from twinnav.io import atomic_write, write_json
+from twinnav.io import write_json
 
 TEST_SCENARIOS = ("test-static", "test-close", "test-dense", "test-dynamic")
 
@@ -142,7 +144,8 @@ class Trainer:
         self.out = Path(out)
         self.s = settings
         self.cfg = config
-        self.log = log or (lambda msg: print(msg, file=sys.stderr))
+        self.log = log or self._say
+        self.bar: TrainProgress | None = None
         check_settings(settings)
         try:
             self.nav = NavConfig.from_dict(settings.nav)
@@ -169,10 +172,16 @@ class Trainer:
         self.history = deque(maxlen=100)  # (success, return) of recent episodes
         self.best_eval = None
         self.obs = None
-        self.tb = None
+        self.tlog: TrainLog | None = None
         self._update_credit = 0.0
         if resume:
             self._resume()
+
+    def _say(self, msg: str) -> None:
+        if self.bar is not None:
+            self.bar.write(msg)
+        else:
+            print(msg, file=sys.stderr)
 
     # -- checkpoints ---------------------------------------------------------------------------
 
@@ -248,21 +257,23 @@ class Trainer:
         s = self.s
         self.out.mkdir(parents=True, exist_ok=True)
         write_json(self.out / "settings.json", _jsonable(dataclasses.asdict(s)))
-        metrics = _CsvLog(self.out / "metrics.csv", METRICS_HEADER)
-        evals = _CsvLog(self.out / "eval.csv", EVAL_HEADER)
-        self.tb = _tensorboard(self.out)
+        self.tlog = TrainLog(self.out)
+        self.bar = TrainProgress(
+            s.episodes, s.max_minutes, s.target_success,
+            elapsed=self.elapsed, done_episodes=self.episodes,
+        )  # fmt: skip
         self.obs, _ = self.vec.reset(seed=s.seed + 1000 * self.episodes)
         t0 = time.perf_counter() - self.elapsed
-        clock = _Clock(self, s)
+        clock = self.clock = _Clock(self, s)
         stop_reason = "episodes"
         try:
             while self.episodes < s.episodes:
                 sigma = _sigma(self.cfg, self.env_steps)
-                self._collect(sigma, metrics, t0)
+                self._collect(sigma, t0)
                 now = time.perf_counter()
                 self.elapsed = now - t0
                 clock.progress(now, sigma)
-                if clock.due_eval() and self._evaluate(evals, now - t0):
+                if clock.due_eval() and self._evaluate(now - t0):
                     stop_reason = "target"
                     break
                 if clock.due_checkpoint(now):
@@ -272,18 +283,18 @@ class Trainer:
                     break
         except KeyboardInterrupt:
             self.elapsed = time.perf_counter() - t0
-            print(file=sys.stderr)
+            self.bar.close(finished=False)
+            self.bar = None
             self.log("interrupted: saving a checkpoint (resume with --resume)")
             self.checkpoint()
+            self.tlog.close()
             raise
         self.elapsed = time.perf_counter() - t0
-        print(file=sys.stderr)
+        self.bar.close(finished=True)
+        self.bar = None
         self.checkpoint()
-        metrics.close()
-        if self.tb is not None:
-            self.tb.close()
-        evals.close()
-        _plot_rewards(self.out)
+        self.tlog.close()
+        plot_rewards(self.out)
         return {
             "episodes": self.episodes,
             "env_steps": self.env_steps,
@@ -293,7 +304,7 @@ class Trainer:
             "best_eval": self.best_eval,
         }
 
-    def _collect(self, sigma: float, metrics: _CsvLog, t0: float) -> None:
+    def _collect(self, sigma: float, t0: float) -> None:
         """Step every world once, store the transitions, do the updates they pay for, and log
         each finished episode."""
         s = self.s
@@ -319,6 +330,12 @@ class Trainer:
             while self._update_credit >= 1.0:
                 self._update()
                 self._update_credit -= 1.0
+        if done.any():
+            pmean, pmax = self.priority.priority_stats()
+            rates = {"sps": self.clock.sps, "ups": self.clock.ups}
+            self.tlog.step_done(
+                self.env_steps, {"priority_mean": pmean, "priority_max": pmax, **rates}
+            )
         for i in np.flatnonzero(done):
             self.episodes += 1
             if info["goal_reached"][i]:
@@ -327,16 +344,21 @@ class Trainer:
                 outcome = "collision" if info["collision"][i] else "timeout"
             ret = float(info["episode_return"][i])
             self.history.append((outcome == "success", ret))
-            if self.tb is not None:
-                self.tb.add_scalar("charts/episode_return", ret, self.env_steps)
-                self.tb.add_scalar("charts/success", outcome == "success", self.env_steps)
-            row = [self.episodes, self.env_steps, self.updates, f"{ret:.3f}"]
-            row += [int(info["episode_length"][i]), outcome, f"{sigma:.4f}"]
-            metrics.write([*row, f"{time.perf_counter() - t0:.1f}"])
+            row = {
+                "episode": self.episodes,
+                "env_steps": self.env_steps,
+                "updates": self.updates,
+                "return": f"{ret:.3f}",
+                "length": int(info["episode_length"][i]),
+                "outcome": outcome,
+                "wall_s": f"{time.perf_counter() - t0:.1f}",
+            }
+            self.tlog.episode(row, outcome == "success", sigma, self.env_steps)
 
     def _update(self) -> None:
         batch = self.sampler.sample(self.cfg.batch_size, self.rng)
         info = self.agent.update(batch)
+        self.tlog.stats.add(info)
         self.sampler.update_priorities(batch, info["td_errors"])
         self.updates += 1
 
@@ -344,16 +366,14 @@ class Trainer:
         h = self.history
         succ = 100 * np.mean([x[0] for x in h]) if h else 0.0
         ret = np.mean([x[1] for x in h]) if h else 0.0
-        frac = self.episodes / max(1, self.s.episodes)
-        bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
-        sys.stderr.write(
-            f"\r[{bar}] ep {self.episodes}/{self.s.episodes} | success {succ:5.1f}% "
-            f"| return {ret:7.1f} | {sps:6.0f} env steps/s | {ups:5.0f} updates/s "
-            f"| noise {sigma:.2f} | {wall / 60:5.1f} min "
+        self.bar.update(
+            self.episodes,
+            wall,
+            f"success {succ:.0f}% | return {ret:.0f} | {sps:.0f} steps/s | {ups:.0f} updates/s "
+            f"| noise {sigma:.2f}",
         )
-        sys.stderr.flush()
 
-    def _evaluate(self, evals, wall) -> bool:
+    def _evaluate(self, wall) -> bool:
         policy = self.agent.act
         seed = 10_000_000 + self.episodes
         res = summarize(
@@ -364,9 +384,7 @@ class Trainer:
             tests = summarize(run_episodes(policy, list(self.s.eval_scenarios), 1, seed, self.nav))
             rows += list(tests["per_scenario"].items())
         for name, r in rows:
-            if self.tb is not None:
-                self.tb.add_scalar(f"eval/{name}/success_rate", r["success_rate"], self.env_steps)
-            evals.write(
+            self.tlog.evaluation(
                 [
                     self.episodes,
                     self.env_steps,
@@ -375,11 +393,14 @@ class Trainer:
                     r["collision_rate"],
                     r["timeout_rate"],
                     f"{wall:.1f}",
-                ]
+                ],
+                r["success_rate"],
+                self.env_steps,
             )
         sr = res["success_rate"]
         tests_txt = " ".join(f"{n}:{r['success_rate']:.0%}" for n, r in rows[1:])
-        print(file=sys.stderr)
+        if self.bar is not None:
+            self.bar.last_eval = sr
         self.log(
             f"eval at episode {self.episodes}: {self.s.scenario} success {sr:.0%} "
             f"({self.s.eval_episodes} episodes) {tests_txt}"
@@ -393,27 +414,6 @@ class Trainer:
             }
             self._save_best()
         return self.s.target_success is not None and sr >= self.s.target_success
-
-
-METRICS_HEADER = [
-    "episode",
-    "env_steps",
-    "updates",
-    "return",
-    "length",
-    "outcome",
-    "sigma",
-    "wall_s",
-]
-EVAL_HEADER = [
-    "episode",
-    "env_steps",
-    "scenario",
-    "success_rate",
-    "collision_rate",
-    "timeout_rate",
-    "wall_s",
-]
 
 
 class _Clock:
@@ -456,15 +456,6 @@ class _Clock:
             t._progress(self.sps, self.ups, sigma, t.elapsed)
 
 
-def _tensorboard(out: Path):
-    """A TensorBoard writer into ``out/tb`` when the ``tensorboard`` package is installed."""
-    if importlib.util.find_spec("tensorboard") is None:
-        return None
-    from torch.utils.tensorboard import SummaryWriter  # optional extra
-
-    return SummaryWriter(str(out / "tb"))
-
-
 def _sigma(cfg: TD3Config, step: int) -> float:
     frac = min(1.0, step / max(1, cfg.expl_decay_steps))
     return cfg.expl_noise_start + frac * (cfg.expl_noise_end - cfg.expl_noise_start)
@@ -486,53 +477,12 @@ def _jsonable(x):
     return x
 
 
-class _CsvLog:
-    """Append-only CSV with a header; flushed per row so a killed run keeps its rows."""
-
-    def __init__(self, path: Path, header: list[str]):
-        new = not path.exists() or path.stat().st_size == 0
-        self.f = open(path, "a", newline="")  # noqa: SIM115
-        self.w = csv.writer(self.f)
-        if new:
-            self.w.writerow(header)
-            self.f.flush()
-
-    def write(self, row) -> None:
-        self.w.writerow(row)
-        self.f.flush()
-
-    def close(self) -> None:
-        self.f.close()
-
-
-def _plot_rewards(run: Path) -> None:
-    """rewards.png: episode return (raw and a 50-episode mean) against episodes."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return
-    rows = list(csv.DictReader(open(run / "metrics.csv")))
-    if not rows:
-        return
-    ep = np.array([int(r["episode"]) for r in rows])
-    ret = np.array([float(r["return"]) for r in rows])
-    k = min(50, len(ret))
-    smooth = np.convolve(ret, np.ones(k) / k, mode="valid")
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
-    ax.plot(ep, ret, color="#9bb7e0", lw=0.6, label="episode return")
-    ax.plot(ep[k - 1 :], smooth, color="#1f4e9c", lw=2, label=f"mean of {k}")
-    ax.set_xlabel("episode")
-    ax.set_ylabel("return")
-    ax.set_title(f"TD3 pre-training ({run.name})")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
-    fig.tight_layout()
-    with atomic_write(run / "rewards.png") as f:
-        fig.savefig(f, format="png")
-    plt.close(fig)
-
-
-__all__ = ["MAX_ENVS", "TEST_SCENARIOS", "TrainSettings", "Trainer", "check_settings"]
+__all__ = [
+    "EVAL_HEADER",
+    "MAX_ENVS",
+    "METRICS_HEADER",
+    "TEST_SCENARIOS",
+    "TrainSettings",
+    "Trainer",
+    "check_settings",
+]
