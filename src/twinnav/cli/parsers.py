@@ -28,6 +28,13 @@ def _retrain_seconds(s, default: float | None) -> None:
     )  # fmt: skip
 
 
+def _quiet(s) -> None:
+    s.add_argument(
+        "--quiet", action="store_true",
+        help="no status line (mode, clearance, goal distance, retraining) once a second",
+    )  # fmt: skip
+
+
 def add_demo(sub) -> None:
     s = sub.add_parser(
         "demo",
@@ -127,6 +134,7 @@ def add_eval(sub) -> None:
     s.add_argument("--json", type=v.text, help="write the report to this JSON file")
     s.add_argument("--log", type=v.text, help="record the missions to this MCAP file")
     _retrain_seconds(s, None)
+    _quiet(s)
     add_ros2_arguments(s, v.domain_id, v.interface)  # where the robot is, with --robot ros2
     s.set_defaults(run="twinnav.cli.learning:evaluate")
 
@@ -159,6 +167,7 @@ def add_twin(sub) -> None:
     s.add_argument("--no-token", action="store_true", help="no dashboard token (loopback only)")
     add_ros2_arguments(s, v.domain_id, v.interface)
     _retrain_seconds(s, None)
+    _quiet(s)
     s.set_defaults(run="twinnav.cli.missions:twin")
 
 
@@ -167,11 +176,11 @@ def add_reproduce(sub) -> None:
         "reproduce",
         help="the paper's comparison: TD3, TD3DT and the human-assisted twin on the test scenes",
         description="Evaluate TD3, TD3DT and hitl (scripted operator) on the test scenarios over "
-        "seeds; write DIR/README.md (Table III with 95 %% intervals, figures) and results.json.",
+        "seeds; write DIR/README.md (Table III with 95 % intervals, figures) and results.json.",
     )
     s.add_argument("--out", required=True, type=v.text, help="output folder")
     s.add_argument("--force", action="store_true", help="overwrite a report already in --out")
-    s.add_argument("--quick", action="store_true", help="1 seed, short retraining (~10 min)")
+    s.add_argument("--quick", action="store_true", help="1 seed, short retraining (2-6 min)")
     s.add_argument("--seeds", type=v.seeds, default=None, help="seeds per scenario (default 3)")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--pretrained", action="store_true", help="use the shipped model (default)")

@@ -26,6 +26,7 @@ from twinnav.experiments.missions import (
     summarize_missions,
 )
 from twinnav.experiments.recording import MissionRecorder
+from twinnav.experiments.status import StatusLine, with_status
 from twinnav.human.operators import KeyboardHuman, ScriptedHuman
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
@@ -164,6 +165,9 @@ def _eval_missions(args, pre, scenarios, ros2_config) -> list:
                 if runlog is not None:
                     hooks.on_cycle = MissionRecorder(load_scenario(sc), runlog=runlog).on_cycle
                     runlog.event({"mission": sc, "method": args.method, "seed": seed}, 0.0)
+                status = None if getattr(args, "quiet", False) else StatusLine(label=f"{sc}:{seed}")
+                hooks.on_cycle = with_status(hooks.on_cycle, status)
+                hooks.on_retrain = status.on_retrain if status else None
                 human = make_operator(args.method, getattr(args, "operator", "scripted"), sc, seed)
                 rep = run_mission(
                     sc,
@@ -281,7 +285,12 @@ def twin(args) -> int:
     else:
         human = make_operator(args.method, args.teleop, sc, args.seed)
     recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
-    hooks = MissionHooks(on_cycle=recorder.on_cycle, on_runtime=_twin_watchers(args))
+    status = None if getattr(args, "quiet", False) else StatusLine()
+    hooks = MissionHooks(
+        on_cycle=with_status(recorder.on_cycle, status),
+        on_retrain=status.on_retrain if status else None,
+        on_runtime=_twin_watchers(args),
+    )
     try:
         with _robot_setup(args) as ros2_config:
             rep = run_mission(
