@@ -17,7 +17,7 @@ def twin(args) -> int:
     """One twin mission (checks scenario, reality, outputs and the dashboard port first)."""
     check_scenarios(args.scenario)
     check_reality(args.reality)
-    check_outputs(args, files=("gif", "json", "log"))
+    check_outputs(args, files=("gif", "mp4", "json", "log"))
     if args.dashboard or (args.teleop == "web" and args.method == "hitl"):
         check_port_free(args.host, args.port)
     return commands.twin(args)

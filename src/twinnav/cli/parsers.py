@@ -156,6 +156,7 @@ def add_twin(sub) -> None:
         help="who assists retraining with --method hitl",
     )  # fmt: skip
     s.add_argument("--gif", type=v.text, help="write an animated GIF of the mission")
+    s.add_argument("--mp4", type=v.text, help="write an MP4 of the mission (needs the video extra)")
     s.add_argument("--json", type=v.text, help="write the mission report as JSON")
     s.add_argument("--log", type=v.text, help="record the mission to this MCAP file")
     s.add_argument("--dashboard", action="store_true", help="serve the live web dashboard")

@@ -273,7 +273,7 @@ def say_stale_data(rt, out=None) -> None:
 
 def twin(args) -> int:
     sc = load_scenario(args.scenario)
-    for option in ("json", "gif", "log"):
+    for option in ("json", "gif", "mp4", "log"):
         check_output_file(getattr(args, option, None), f"--{option}")
     load_profile(args.reality)
     pre = load_pretrained(args.model)
@@ -284,7 +284,7 @@ def twin(args) -> int:
         args.dashboard = True  # the web operator needs the page
     else:
         human = make_operator(args.method, args.teleop, sc, args.seed)
-    recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
+    recorder = MissionRecorder(sc, gif=args.gif, log=args.log, mp4=getattr(args, "mp4", None))
     status = None if getattr(args, "quiet", False) else StatusLine()
     hooks = MissionHooks(
         on_cycle=with_status(recorder.on_cycle, status),
@@ -311,8 +311,10 @@ def twin(args) -> int:
             human.close()
         recorder.close()
     print(rep.summary())
-    if args.gif:
-        print(f"wrote {args.gif}")
+    for option in ("gif", "mp4"):
+        path = getattr(args, option, None)
+        if path and Path(path).exists():
+            print(f"wrote {path}")
     if args.json:
         write_json(args.json, rep.to_dict())
     return 0

@@ -1,21 +1,14 @@
-"""What a mission leaves behind: an animated GIF of the twin and an MCAP log, cycle by cycle."""
+"""What a mission leaves behind: an animation (GIF/MP4, :mod:`twinnav.experiments.animation`)
+and an MCAP log, cycle by cycle."""
 
 from __future__ import annotations
 
 import logging
 
-from twinnav.sim.render import Frame, draw, save_gif
+from twinnav.experiments.animation import LOOKAHEAD, MODE_COLOURS, MissionAnimation
 from twinnav.sim.scenario import Scenario
-from twinnav.twin.modes import Mode
 
-MODE_COLOURS = {
-    Mode.AUTONOMOUS: (30, 110, 40),
-    Mode.HALTED: (200, 40, 30),
-    Mode.RETRAINING: (200, 120, 0),
-    Mode.HUMAN: (120, 40, 180),
-    Mode.DONE: (20, 20, 20),
-}
-LOOKAHEAD = (250, 140, 0)
+__all__ = ["LOOKAHEAD", "MODE_COLOURS", "MissionRecorder"]
 log = logging.getLogger(__name__)
 
 
@@ -29,14 +22,11 @@ class MissionRecorder:
         log: str | None = None,
         every: int = 1,
         runlog=None,
+        mp4: str | None = None,
     ):
         self.sc = scenario
         self.gif = gif
-        self.frames = []
-        self.every = every
-        self.trail: list[tuple[float, float]] = []
-        self.n = 0
-        self._retrainings = 0
+        self.animation = MissionAnimation(scenario, gif=gif, mp4=mp4, every=every)
         self._transitions = 0
         self.runlog = runlog  # shared: closed by its owner
         self._owns_log = False
@@ -47,61 +37,9 @@ class MissionRecorder:
             self.runlog = RunLog(log)
 
     def on_cycle(self, rt, verdict) -> None:
-        self.n += 1
-        odom = rt.last_odom
         if self.runlog is not None:
             self._log(rt, verdict)
-        if not self.gif or odom is None:
-            return
-        if len(rt.retrainings) > self._retrainings:
-            self._retrainings = len(rt.retrainings)
-            r = rt.retrainings[-1]
-            text = (
-                f"RETRAINING in the twin ({r['reason']}): {r['episodes']} episodes, "
-                f"{r['seconds']:.0f} s"
-                + (f", human steps {r['human_steps']}" if r["human_steps"] else "")
-            )
-            for _ in range(15):  # 1.5 s of the GIF shows the retraining
-                self.frames.append(self._frame(rt, verdict, text, Mode.RETRAINING))
-        if self.n % self.every:
-            return
-        self.trail.append((odom.x, odom.y))
-        mode = rt.modes.mode
-        text = f"{mode}: {rt.modes.reason}   t = {rt.clock:.1f} s"
-        self.frames.append(self._frame(rt, verdict, text, mode))
-
-    def _frame(self, rt, verdict, text, mode):
-        odom, scan = rt.last_odom, rt.last_scan
-        if rt.s.method == "td3":
-            static, boxes, moving = [], [], []
-        else:
-            static, boxes, moving = rt.twin.obstacles()
-        truth = getattr(rt.robot, "truth", None)
-        ghost = truth()["pose"] if truth else None
-        paths = [(verdict.path, LOOKAHEAD)] if verdict is not None and verdict.path else []
-        f = Frame(
-            self.sc.width,
-            self.sc.height,
-            static,
-            boxes,
-            moving,
-            (odom.x, odom.y, odom.yaw),
-            self.sc.goal,
-            scan.angles if scan is not None else None,
-            scan.ranges if scan is not None else None,
-            list(self.trail),
-            paths,
-            ghost,
-            caption=text,
-            caption_color=MODE_COLOURS.get(mode, (0, 0, 0)),
-            labels=[
-                f"method {rt.s.method}",
-                "grey: physical robot (truth)",
-                "blue: virtual robot (odometry"
-                + (", localised)" if rt.localizer is not None else ")"),
-            ],
-        )
-        return draw(f, scale=24)
+        self.animation.on_cycle(rt, verdict)
 
     def _log(self, rt, verdict) -> None:
         rl = self.runlog
@@ -133,6 +71,4 @@ class MissionRecorder:
     def close(self) -> None:
         if self.runlog is not None and self._owns_log:
             self.runlog.close()
-        if self.gif and self.frames:
-            step = max(1, len(self.frames) // 400)
-            save_gif(self.frames[::step], self.gif, fps=10 / step if step > 1 else 10)
+        self.animation.close()
