@@ -9,33 +9,29 @@ mission-level figures, and PNG figures; ``DIR/results.json`` every number.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 from twinnav.agent.config import TD3Config
 from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
 from twinnav.agent.train import Trainer
 from twinnav.experiments.commands import make_operator
+from twinnav.experiments.figures import paper_figures
 from twinnav.experiments.missions import (
     COLLISION,
-    DEFAULT_MODEL,
     SUCCESS,
     load_pretrained,
     rehearsal_buffers,
     run_mission,
 )
 from twinnav.experiments.stats import mean_ci, wilson
-from twinnav.io import atomic_write, write_json, write_text
+from twinnav.io import write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
-from twinnav.sim.render import Frame, draw, save_png
-from twinnav.sim.scenario import Box, Circle, load_scenario
+from twinnav.sim.scenario import load_scenario
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
 
@@ -122,7 +118,7 @@ def run(
     for m in METHODS:
         results["methods"][m] = _method_stats([d for d in missions if d["method"] == m])
     results["missions"] = missions
-    figures = _figures(out, missions, scenarios, model)
+    figures = paper_figures(out, missions, scenarios, model, METHODS, LABELS)
     results["figures"] = figures
     write_json(out / "results.json", results)
     write_text(out / "README.md", _readme(results, figures))
@@ -253,121 +249,6 @@ def _readme(res: dict, figures: dict) -> str:
     for title, f in figures.items():
         L += [f"### {title}", "", f"![{title}]({f})", ""]
     return "\n".join(L) + "\n"
-
-
-def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figs = {}
-    # 1. training rewards: pre-training (shipped model's curve) and the retraining episodes
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
-    curve = _pretraining_curve(model)
-    if curve is not None:
-        ep, ret = curve
-        k = min(50, len(ret))
-        axes[0].plot(ep, ret, color="#bcd", lw=0.5)
-        axes[0].plot(
-            ep[k - 1 :],
-            np.convolve(ret, np.ones(k) / k, "valid"),
-            color="#1f4e9c",
-            lw=2,
-            label=f"TD3 pre-training (mean of {k})",
-        )
-        axes[0].legend(loc="lower right")
-    axes[0].set(
-        title="Phase 1: pre-training (shared by all methods)", xlabel="episode", ylabel="return"
-    )
-    for m, col in (("td3dt", "#c60"), ("hitl", "#2a2")):
-        rets = [
-            x
-            for d in missions
-            if d["method"] == m
-            for r in d["retrainings"]
-            for x in r.get("episode_returns", [])
-        ]
-        if rets:
-            k = min(20, len(rets))
-            axes[1].plot(
-                np.convolve(rets, np.ones(k) / k, "valid"),
-                color=col,
-                lw=2,
-                label=f"{LABELS[m]} (mean of {k})",
-            )
-    axes[1].set(title="Retraining in the twin", xlabel="retraining episode", ylabel="return")
-    axes[1].legend(loc="lower right")
-    for a in axes:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    with atomic_write(out / "training.png") as f:
-        fig.savefig(f, format="png")
-    plt.close(fig)
-    figs["Training rewards"] = "training.png"
-    # 2. trajectories of the three methods on each scene (seed 0)
-    colours = {"td3": (200, 60, 40), "td3dt": (230, 140, 0), "hitl": (40, 150, 40)}
-    for sc_name in scenarios:
-        sc = load_scenario(sc_name)
-        paths = []
-        for m in METHODS:
-            d = next(
-                (
-                    d
-                    for d in missions
-                    if d["scenario"] == sc_name and d["method"] == m and d["seed"] == 0
-                ),
-                None,
-            )
-            if d and d["trajectory"]:
-                paths.append(([tuple(p[:2]) for p in d["trajectory"]], colours[m]))
-        frame = Frame(
-            sc.width,
-            sc.height,
-            [o for o in sc.obstacles if isinstance(o, Circle)],
-            [o for o in sc.obstacles if isinstance(o, Box)],
-            [Circle(m.x, m.y, m.radius) for m in sc.dynamic],
-            sc.robot,
-            sc.goal,
-            extra_paths=paths,
-            caption=f"{sc_name}: TD3 red, TD3DT orange, human-assisted twin green",
-        )
-        name = f"trajectories-{sc_name}.png"
-        save_png(draw(frame, scale=24), out / name)
-        figs[f"Trajectories on {sc_name}"] = name
-    # 3. a timeline of modes for one retraining
-    d = next((d for d in missions if d["method"] == "hitl" and d["retrainings"]), None)
-    if d is not None:
-        fig, ax = plt.subplots(figsize=(9, 2.2), dpi=100)
-        levels = {"AUTONOMOUS": 0, "HALTED": 1, "RETRAINING": 2, "HUMAN": 3, "DONE": 0}
-        ts = [(t["time_s"], t["to"]) for t in d["transitions"]]
-        xs, ys = [0.0], [0]
-        for t, mode in ts:
-            xs += [t, t]
-            ys += [ys[-1], levels.get(mode, 0)]
-        ax.plot(xs, ys, drawstyle="default", color="#333")
-        ax.set_yticks(range(4), ["AUTONOMOUS", "HALTED", "RETRAINING", "HUMAN"])
-        ax.set(xlabel="mission time [s]", title=f"Modes: hitl on {d['scenario']}, seed {d['seed']}")
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        with atomic_write(out / "timeline.png") as f:
-            fig.savefig(f, format="png")
-        plt.close(fig)
-        figs["Mode timeline of one retraining"] = "timeline.png"
-    return figs
-
-
-def _pretraining_curve(model):
-    base = Path(model) if model else DEFAULT_MODEL
-    for p in (base / "metrics.csv", base.parent / "metrics.csv"):
-        if p.is_file():
-            rows = list(csv.DictReader(open(p)))
-            if rows:
-                return (
-                    np.array([int(r["episode"]) for r in rows]),
-                    np.array([float(r["return"]) for r in rows]),
-                )
-    return None
 
 
 def main(args) -> int:

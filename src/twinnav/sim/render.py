@@ -68,7 +68,7 @@ class Frame:
     markers: Sequence[tuple[tuple[float, float], str, tuple[int, int, int]]] = ()
     """Failure marks: ((x, y), kind in MARKERS, colour)."""
     legend: Sequence[tuple[str, tuple[int, int, int]]] = ()
-    """Lines of a legend box (text, colour), top right."""
+    """Legend entries (text, colour), in a band below the arena."""
     draw_robot: bool = True
     ray_step: int = 1
     """Draw every this many beams as a ray (every beam's return as a dot when above 1)."""
@@ -95,12 +95,14 @@ def draw(frame: Frame, scale: float = 30.0, margin: int = 10, supersample: int =
     """The frame as an RGB image (H, W, 3) uint8; ``scale`` pixels per metre (at most).
 
     A world too large for ``MAX_IMAGE_SIDE`` pixels at ``scale`` is drawn at a smaller scale.
-    A caption adds a band above the arena of about 0.8 m at ``scale`` (at least 22 px).
+    A caption adds a band above the arena of about 0.8 m at ``scale`` (at least 22 px), a legend
+    one below it of about 0.7 m.
     """
     scale = fit_scale(frame.width, frame.height, scale, margin)
     top = max(22, int(round(0.8 * scale))) if frame.caption else 0
+    band = max(18, int(round(0.7 * scale))) if frame.legend else 0
     wpx = int(round(frame.width * scale)) + 2 * margin
-    hpx = int(round(frame.height * scale)) + 2 * margin + top
+    hpx = int(round(frame.height * scale)) + 2 * margin + top + band
     k = max(1, int(supersample))
     img = Image.new("RGB", (wpx * k, hpx * k), (255, 255, 255))
     _Painter(ImageDraw.Draw(img), frame, scale * k, margin * k, top * k, k).paint()
@@ -136,15 +138,19 @@ class _Painter:
         x, y, _ = f.pose
         self._rays()
         d.rectangle([px(0, f.height), px(f.width, 0)], outline=WALL, width=3 * self.k)
+
+        def colour(ob):  # near and far only mean something where the robot is drawn
+            near = f.draw_robot and surface_distance(ob, x, y) <= NEAR_DISTANCE
+            return RED if near else GREEN
+
         for c in list(f.circles) + list(f.moving):
-            col = RED if surface_distance(c, x, y) <= NEAR_DISTANCE else GREEN
+            col = colour(c)
             x0, y0 = px(c.x - c.radius, c.y + c.radius)
             x1, y1 = px(c.x + c.radius, c.y - c.radius)
             outline = (0, 0, 0) if c in f.moving else None
             d.ellipse([x0, y0, x1, y1], fill=col, outline=outline, width=self.k)
         for b in f.boxes:
-            near = surface_distance(b, x, y) <= NEAR_DISTANCE
-            d.polygon([px(*p) for p in b.corners()], fill=RED if near else GREEN)
+            d.polygon([px(*p) for p in b.corners()], fill=colour(b))
         for path, col in f.extra_paths:
             if len(path) > 1:
                 d.line([px(*p[:2]) for p in path], fill=col, width=2 * self.k, joint="curve")
@@ -241,17 +247,15 @@ class _Painter:
             self._legend(line)
 
     def _legend(self, line: float) -> None:
+        """One row below the arena: a stroke of each colour and its text."""
         f, d, k = self.f, self.d, self.k
-        w = max(d.textlength(t, font=self.small) for t, _ in f.legend) + 2.2 * line
-        right = self.m + f.width * self.s - 6 * k
-        top = self.top + self.m + 6 * k
-        box = [right - w, top, right, top + line * len(f.legend) + 4 * k]
-        d.rectangle(box, fill=(255, 255, 255), outline=(120, 120, 120), width=k)
-        for i, (text, col) in enumerate(f.legend):
-            yy = top + 2 * k + (i + 0.5) * line
-            d.line([(box[0] + 0.3 * line, yy), (box[0] + 1.5 * line, yy)], fill=col, width=3 * k)
-            d.text((box[0] + 1.9 * line, yy), text, fill=(20, 20, 20), font=self.small,
-                   anchor="lm")  # fmt: skip
+        xx = self.m
+        yy = self.top + 2 * self.m + f.height * self.s + 0.35 * self.s
+        for text, col in f.legend:
+            d.line([(xx, yy), (xx + 1.2 * line, yy)], fill=col, width=4 * k)
+            xx += 1.5 * line
+            d.text((xx, yy), text, fill=(20, 20, 20), font=self.small, anchor="lm")
+            xx += d.textlength(text, font=self.small) + 1.5 * line
 
 
 def nice_length(target: float) -> float:
