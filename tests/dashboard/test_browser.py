@@ -218,3 +218,20 @@ def test_the_browser_is_refused_without_the_token(page, still_runtime, wait_for)
         assert _frames(page) >= 1 and page.page_errors == []
     finally:
         dash.stop()
+
+
+def test_the_outcome_stays_on_the_page_after_the_mission_ends(page, live_twin, wait_for):
+    twin = live_twin()
+    twin.start()
+    page.goto(twin.url())
+    wait_for(lambda: _frames(page) >= 2, 15, what="first frames")
+    assert page.locator("#outcome").is_hidden()
+    twin.close()  # the mission ends (a time-out), then the server stops
+    wait_for(lambda: "mission over" in page.inner_text("#conn"), 10, what="the closed connection")
+    time.sleep(1.5)  # the page would have said DISCONNECTED by now
+    assert page.inner_text("#mode") == "DONE"
+    text = page.inner_text("#outcome")
+    assert page.locator("#outcome").is_visible()
+    result = str(twin.result.outcome).upper()  # a time-out, or an earlier end of its own
+    assert text.startswith(f"MISSION OVER: {result} ") and "retraining" in text, text
+    assert "min clearance" in text and page.page_errors == []

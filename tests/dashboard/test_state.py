@@ -138,3 +138,45 @@ def test_rate_limiter_allows_the_rate_and_drops_the_excess():
     assert lim.should_warn(2.0) and not lim.should_warn(2.5) and lim.should_warn(3.0)
     steady = RateLimiter(rate=30, burst=30)
     assert all(steady.allow(k * 0.1) for k in range(100))  # a held key: 10/s, never dropped
+
+
+def _into_human_mode(rt):
+    rt.modes.to(Mode.HALTED, rt.clock, "test")
+    rt.modes.to(Mode.RETRAINING, rt.clock, "test")
+    rt.modes.to(Mode.HUMAN, rt.clock, "operator may steer the twin")
+
+
+def test_the_human_badge_shows_only_while_a_human_may_and_can_drive(still_runtime):
+    from twinnav.human.operators import ScriptedHuman
+
+    web = still_runtime("hitl")  # a WebHuman: a person at the page
+    _into_human_mode(web)
+    assert state_from_runtime(web)["badge"] == "RETRAINING"  # keys still off
+    web.human.notify({"mode": "RETRAINING", "human_enabled": True, "driver": "agent"})
+    s = state_from_runtime(web)
+    assert s["mode"] == "HUMAN" and s["badge"] == "HUMAN"  # keys on: the person may drive
+    web.human.notify({"mode": "RETRAINING", "human_enabled": False, "driver": "agent"})
+    assert state_from_runtime(web)["badge"] == "RETRAINING"
+
+    scripted = still_runtime("hitl", human=ScriptedHuman(20.0, 15.0, seed=0))
+    _into_human_mode(scripted)
+    scripted.human.notify({"mode": "RETRAINING", "human_enabled": True, "driver": "agent"})
+    s = state_from_runtime(scripted)
+    assert s["mode"] == "HUMAN" and s["badge"] == "RETRAINING"  # no human step taken
+    scripted.human.teleop.take_over()
+    assert state_from_runtime(scripted)["badge"] == "HUMAN"  # the operator steers now
+    assert state_from_runtime(still_runtime("td3dt"))["badge"] == "AUTONOMOUS"
+
+
+def test_the_outcome_and_summary_are_in_the_state_once_the_mission_is_over(still_runtime):
+    rt = still_runtime("td3dt")
+    history = History()
+    _cycle(rt, history, 4)
+    assert state_from_runtime(rt, history)["outcome"] is None
+    rt.modes.to(Mode.DONE, rt.clock, "timeout")
+    s = state_from_runtime(rt, history)
+    json.dumps(s, allow_nan=False)
+    o = s["outcome"]
+    assert o["result"] == "timeout" and o["retrainings"] == 0 and o["human_steps"] == 0
+    assert o["travel_time"] == pytest.approx(0.4) and o["mission_time"] == pytest.approx(0.4)
+    assert o["min_clearance"] == pytest.approx(1.1, abs=0.05)

@@ -77,6 +77,7 @@ NEEDS_TOKEN = ("this control needs the token: open the URL with ?token= that the
                "(the emergency stop works without)")  # fmt: skip
 START_TIMEOUT = 10.0  # [s] for uvicorn to come up
 STOP_TIMEOUT = 5.0  # [s] for it to go down
+FLUSH_TIMEOUT = 1.0  # [s] at most, for the pages to get the last state before the server stops
 LOOPBACK_NAMES = {"localhost", "127.0.0.1", "::1"}
 STATIC_FILES = {"/dashboard.js": "text/javascript", "/dashboard.css": "text/css"}
 SECURITY_HEADERS = {
@@ -143,6 +144,7 @@ class Dashboard:
         self._wake_pending = False
         self._remove_waker = None
         self._client_events: set[asyncio.Event] = set()
+        self._client_seen: dict[asyncio.Event, int] = {}  # the state version each client has
         self._json_cache: tuple[int, str] = (0, "")
         self.log = ThrottledLog(log)
         static = resources.files("twinnav.dashboard") / "static"
@@ -273,8 +275,13 @@ class Dashboard:
         return f"http://{h}:{self.port}/" + (f"?token={t}" if t else "")
 
     def stop(self) -> None:
-        """Stop serving and unhook from the runtime (the twin goes on without a display)."""
+        """Stop serving and unhook from the runtime (the twin goes on without a display).
+
+        The pages first get the newest state (the mission's outcome, when it has ended), for at
+        most ``FLUSH_TIMEOUT`` seconds, so that it stays on them after the server has gone.
+        """
         self.detach()
+        self._flush(FLUSH_TIMEOUT)
         if self._remove_waker is not None:
             self._remove_waker()
             self._remove_waker = None
@@ -287,6 +294,18 @@ class Dashboard:
             server.force_exit = True
             thread.join(STOP_TIMEOUT)
         self._server = self._thread = None
+
+    def _flush(self, timeout: float) -> None:
+        if self._server is None:
+            return
+        version = self.mailbox.latest()[0]
+        self._wake_from_thread()
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            events = list(self._client_events)
+            if all(self._client_seen.get(e, 0) >= version for e in events):
+                return
+            time.sleep(0.02)
 
     def __enter__(self) -> Dashboard:
         self.start()
@@ -364,7 +383,7 @@ class Dashboard:
         event = asyncio.Event()
         event.set()  # send the present state at once
         self._client_events.add(event)
-        sender = asyncio.create_task(self._send_states(ws, event))
+        sender = asyncio.create_task(self._send_states(ws, event, self._client_seen))
         limiter = RateLimiter(self.control_rate, max(CONTROL_BURST, int(self.control_rate)))
         try:
             while True:
@@ -383,6 +402,7 @@ class Dashboard:
                 self.log.warning("connection", "dashboard: connection error: %r", e)
         finally:
             self._client_events.discard(event)
+            self._client_seen.pop(event, None)
             sender.cancel()
 
     def _handle(self, data, limiter: RateLimiter) -> tuple[dict | None, bool]:
@@ -472,7 +492,7 @@ class Dashboard:
             self._json_cache = (version, text)
         return self._json_cache
 
-    async def _send_states(self, ws, event: asyncio.Event) -> None:
+    async def _send_states(self, ws, event: asyncio.Event, seen_by: dict) -> None:
         loop = asyncio.get_running_loop()
         seen = 0
         last_sent = -math.inf
@@ -488,6 +508,7 @@ class Dashboard:
                     continue
                 await ws.send_text(text)  # a slow client blocks only here; newer states wait
                 seen, last_sent = version, loop.time()
+                seen_by[event] = version
         except asyncio.CancelledError:
             raise
         except Exception:  # the client went away

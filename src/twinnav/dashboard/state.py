@@ -13,6 +13,11 @@ State (all lengths [m], angles [rad], world = ``odom`` frame, y up)::
     seq, wall_time            counter of states built, time.time() [s]
     arena [w, h], goal [x, y]
     mode, reason, estop       mode name, why, the emergency stop's reason (None: not stopped)
+    badge                     the mode the page shows: HUMAN only while a human may and can
+                              drive (a person whose keys are on, or an operator steering now),
+                              else RETRAINING in its place
+    outcome {...}             once the mission is over (mode DONE): result, mission_time,
+                              travel_time, retrainings, human_steps, min_clearance; else None
     robot {x, y, yaw}         the physical robot, from odometry (None before the first)
     scan [[x, y], ...]        the raw scan's finite returns in the world frame, at the odometry
     twin {x, y, yaw, episode, retraining}
@@ -43,8 +48,9 @@ from collections import deque
 import numpy as np
 
 from twinnav.dashboard.web_human import WebHuman
+from twinnav.human.operators import ScriptedHuman
 from twinnav.sim.geometry import surface_distance
-from twinnav.sim.render import NEAR_DISTANCE
+from twinnav.sim.render import NEAR_DISTANCE, PoseHistory, wall_distances
 from twinnav.sim.scenario import Box
 from twinnav.twin.modes import Mode, Transition
 
@@ -65,6 +71,7 @@ class History:
         self.steps = 0  # control cycles run (what MissionResult.steps counts)
         self.min_clearance = math.inf  # [m] the twin's, or the raw scan's with method td3
         self.retrain_started: float | None = None  # time.perf_counter() at RETRAINING
+        self.poses = PoseHistory()  # recent odometry, to place a scan at its own stamp
 
     def record(self, runtime) -> None:
         """Call once per control cycle (from ``on_cycle``)."""
@@ -72,6 +79,7 @@ class History:
         o = runtime.last_odom
         if o is None:
             return
+        self.poses.add(o.stamp, (o.x, o.y, o.yaw))
         if not self.trail or math.dist(self.trail[-1], (o.x, o.y)) >= self.spacing:
             self.trail.append((float(o.x), float(o.y)))
         self.min_clearance = min(self.min_clearance, _clearance(runtime))
@@ -119,33 +127,62 @@ def state_from_runtime(runtime, history: History | None = None,
     engaged = bool(teleop is not None and teleop.engaged)
     dt = runtime.s.control_dt
     steps = history.steps if history else None
+    metrics = {
+        "clock": _f(runtime.clock),
+        "travel_steps": steps,
+        "travel_time": None if steps is None else _f(steps * dt),
+        "retrainings": len(runtime.retrainings),
+        "min_clearance": _f(history.min_clearance) if history else None,
+        "control_dt": _f(dt),
+    }
     return {
         "seq": next(_seq),
         "wall_time": time.time(),
         "arena": [_f(runtime.twin.width), _f(runtime.twin.height)],
         "goal": _xy(runtime.goal),
         "mode": str(mode),
+        "badge": _badge(mode, human, teleop),
         "reason": runtime.modes.reason,
         "estop": runtime.estopped,
         "method": runtime.s.method,
         "robot": robot,
-        "scan": _scan_points(runtime.last_scan, odom),
+        "scan": _scan_points(runtime.last_scan, odom, history, runtime.twin),
         "twin": twin,
         "obstacles": obstacles,
         "path": path,
         "trail": [_xy(p) for p in history.trail] if history else [],
         "command": [_f(runtime.command[0]), _f(runtime.command[1])],
         "retrain": _retrain_block(runtime, history, retraining),
-        "metrics": {
-            "clock": _f(runtime.clock),
-            "travel_steps": steps,
-            "travel_time": None if steps is None else _f(steps * dt),
-            "retrainings": len(runtime.retrainings),
-            "min_clearance": _f(history.min_clearance) if history else None,
-            "control_dt": _f(dt),
-        },
+        "metrics": metrics,
         "driver": _driver(mode, engaged),
         "human": _human_block(runtime, human, teleop),
+        "outcome": _outcome(runtime, mode, metrics),
+    }
+
+
+def _badge(mode: Mode, human, teleop) -> str:
+    """HUMAN only while a human may drive (keys on) and can (a person at the page or terminal),
+    or is steering now (a scripted operator's assist); otherwise the retraining it is."""
+    if mode != Mode.HUMAN:
+        return str(mode)
+    if teleop is None:
+        return str(Mode.RETRAINING)
+    person = not isinstance(human, ScriptedHuman)
+    can = teleop.engaged or (person and teleop.enabled)
+    return str(Mode.HUMAN if can else Mode.RETRAINING)
+
+
+def _outcome(runtime, mode: Mode, metrics: dict) -> dict | None:
+    """The mission's result and summary, once it is over (None before)."""
+    if mode != Mode.DONE:
+        return None
+    return {
+        "result": str(runtime.modes.reason),
+        "mission_time": metrics["clock"],
+        "travel_time": metrics["travel_time"],
+        "retrainings": metrics["retrainings"],
+        "human_steps": sum(int(r["human_steps"]) for r in runtime.retrainings),
+        "min_clearance": metrics["min_clearance"],
     }
 
 
@@ -211,13 +248,18 @@ def _clearance(runtime) -> float:
     return float(r.min()) if r.size else math.inf
 
 
-def _scan_points(scan, odom) -> list[list[float]]:
+def _scan_points(scan, odom, history, arena) -> list[list[float]]:
+    """The scan's returns in the world, from the odometry pose at the scan's stamp (it arrives
+    a latency late), none beyond the arena's walls."""
     if scan is None or odom is None:
         return []
+    pose = history.poses.at(scan.stamp) if history is not None else None
+    x, y, yaw = pose if pose is not None else (odom.x, odom.y, odom.yaw)
     r = np.asarray(scan.ranges, dtype=np.float64)
-    a = np.asarray(scan.angles, dtype=np.float64) + odom.yaw
+    a = np.asarray(scan.angles, dtype=np.float64) + yaw
     ok = np.isfinite(r) & (r <= scan.range_max)
-    pts = np.stack([odom.x + r[ok] * np.cos(a[ok]), odom.y + r[ok] * np.sin(a[ok])], axis=1)
+    r = np.minimum(r, wall_distances(x, y, a, arena.width, arena.height))
+    pts = np.stack([x + r[ok] * np.cos(a[ok]), y + r[ok] * np.sin(a[ok])], axis=1)
     return np.round(pts, ROUND).tolist()
 
 

@@ -61,6 +61,11 @@ function connect() {
       setTimeout(connect, 5 * RECONNECT_MS);
       return;
     }
+    if (state && state.outcome) {  // the mission is over: its outcome stays on the page
+      setConn("mission over: the twin closed the connection", false);
+      if (!refused) setTimeout(connect, 5 * RECONNECT_MS);  // a next mission may come
+      return;
+    }
     setConn("disconnected; retrying...", true);
     setMode("DISCONNECTED", "no connection to the twin");
     if (!refused) setTimeout(connect, RECONNECT_MS);
@@ -187,8 +192,9 @@ function onState(s) {
   $("frames").textContent = String(frames);
   $("seq").textContent = String(s.seq);
   document.body.dataset.frames = String(frames);
-  setMode(s.mode, s.reason);
+  setMode(s.badge || s.mode, s.reason);
   $("estop-banner").hidden = !s.estop;
+  showOutcome(s.outcome);
 
   const h = s.human;
   const on = humanEnabled();
@@ -236,6 +242,17 @@ function onState(s) {
     ["method", s.method],
   ]);
   draw(s);
+}
+
+function showOutcome(o) {
+  const el = $("outcome");
+  el.hidden = !o;
+  if (!o) return;
+  el.dataset.result = o.result;
+  el.textContent = "MISSION OVER: " + String(o.result).toUpperCase() +
+    " \u00b7 mission " + num(o.mission_time, 1, "s") + ", travel " + num(o.travel_time, 1, "s") +
+    " \u00b7 " + o.retrainings + (o.retrainings === 1 ? " retraining" : " retrainings") +
+    ", " + o.human_steps + " human steps \u00b7 min clearance " + num(o.min_clearance, 2, "m");
 }
 
 // -- the top-down view, as the paper's figures -------------------------------------------------
