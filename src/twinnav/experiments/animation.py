@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+import textwrap
 
 import numpy as np
 from PIL import Image
@@ -80,10 +81,9 @@ class MissionAnimation:
             self._retrainings = len(rt.retrainings)
             r = rt.retrainings[-1]
             text = (
-                f"RETRAINING in the twin ({r['reason']}): {r['episodes']} episodes, "
-                f"{r['seconds']:.0f} s" + (f", human steps {r['human_steps']}" if r["human_steps"]
-                                           else ", no human step")
-            )  # fmt: skip
+                f"retrained ({r['reason']}): {r['episodes']} episodes, {r['seconds']:.0f} s, "
+                + (f"{r['human_steps']} human steps" if r["human_steps"] else "no human step")
+            )
             image = self._image(rt, verdict, text, Mode.RETRAINING)
             self.frames.extend([image] * max(1, 15 // self.stride))  # ~1.5 s of the animation
         if self.n % self.every:
@@ -93,7 +93,7 @@ class MissionAnimation:
         if self._kept % self.stride:
             return
         mode = rt.modes.mode
-        text = f"{mode}: {rt.modes.reason}   t = {rt.clock:.1f} s"
+        text = str(rt.modes.reason)
         self.frames.append(self._image(rt, verdict, text, mode))
         if len(self.frames) >= 2 * MAX_FRAMES:
             self.frames = self.frames[::2]
@@ -107,7 +107,8 @@ class MissionAnimation:
         return img.quantize(palette=self._palette, dither=Image.Dither.NONE)
 
     def picture(self, rt, verdict, text: str, mode) -> np.ndarray:
-        """The RGB picture of the runtime now: physical | twin, or the twin alone."""
+        """The RGB picture of the runtime now: physical | twin, or the twin alone; ``text``
+        (why the mode is what it is) goes under the twin's caption."""
         odom, scan = rt.last_odom, rt.last_scan
         sc = self.sc
         angles = scan.angles if scan is not None else None
@@ -122,9 +123,10 @@ class MissionAnimation:
         colour = MODE_COLOURS.get(mode, (0, 0, 0))
         twin = Frame(
             sc.width, sc.height, static, boxes, moving, odom_pose, sc.goal, angles, ranges,
-            list(self.trail), paths, caption=f"TWIN  {text}", caption_color=colour,
-            labels=[f"method {rt.s.method}", "virtual robot at the odometry pose"
-                    + (", localised" if rt.localizer is not None else "")],
+            list(self.trail), paths, caption=f"TWIN  {mode}   t = {rt.clock:.1f} s",
+            caption_color=colour,
+            labels=[*textwrap.wrap(text, 64), f"method {rt.s.method}, virtual robot at the "
+                    "odometry pose" + (", localised" if rt.localizer is not None else "")],
             scan_pose=self.odom_poses.at(stamp) if stamp is not None else None,
             ray_step=RAY_STEP,
         )  # fmt: skip

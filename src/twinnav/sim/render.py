@@ -126,8 +126,8 @@ class _Painter:
 
     def __init__(self, d: ImageDraw.ImageDraw, f: Frame, s: float, margin: int, top: int, k: int):
         self.d, self.f, self.s, self.m, self.top, self.k = d, f, s, margin, top, k
-        self.small = font(max(8, int(round(0.42 * s))))  # ~0.42 m tall letters
-        self.big = font(max(9, int(round(0.5 * s))))
+        self.small = font(max(11 * k, int(round(0.42 * s))))  # ~0.42 m, at least 11 px
+        self.big = font(max(13 * k, int(round(0.5 * s))))
 
     def px(self, x: float, y: float) -> tuple[float, float]:  # world (y up) -> image (y down)
         return (self.m + x * self.s, self.top + self.m + (self.f.height - y) * self.s)
