@@ -277,8 +277,7 @@ class Dashboard:
     def stop(self) -> None:
         """Stop serving and unhook from the runtime (the twin goes on without a display).
 
-        The pages first get the newest state (the mission's outcome, when it has ended), for at
-        most ``FLUSH_TIMEOUT`` seconds, so that it stays on them after the server has gone.
+        Pages get the newest state first (the outcome, once over), for ``FLUSH_TIMEOUT`` s at most.
         """
         self.detach()
         self._flush(FLUSH_TIMEOUT)
@@ -302,8 +301,7 @@ class Dashboard:
         self._wake_from_thread()
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            events = list(self._client_events)
-            if all(self._client_seen.get(e, 0) >= version for e in events):
+            if all(self._client_seen.get(e, 0) >= version for e in list(self._client_events)):
                 return
             time.sleep(0.02)
 
