@@ -16,6 +16,7 @@ from twinnav.agent.checkpoint import checkpoint_folders, load_checkpoint, load_p
 from twinnav.agent.config import TD3Config
 from twinnav.agent.runfolder import newest_valid_checkpoint
 from twinnav.agent.train import Trainer, TrainSettings
+from twinnav.agent.trainlog import METRICS_HEADER
 from twinnav.cli import main
 from twinnav.envs.config import NavConfig
 from twinnav.envs.rollout import run_episodes, summarize
@@ -89,7 +90,7 @@ def _wait_then_kill(proc, run: Path, after: int, mid_save: bool, delay: float) -
 def _consecutive_from_one(run: Path) -> list[int]:
     """metrics.csv episodes; they must run 1, 2, 3, ... (a last row cut by a kill aside)."""
     rows = list(csv.reader(open(run / "metrics.csv")))[1:]
-    if rows and len(rows[-1]) != 8:
+    if rows and len(rows[-1]) != len(METRICS_HEADER):
         rows = rows[:-1]
     episodes = [int(r[0]) for r in rows]
     assert episodes == list(range(1, len(episodes) + 1))
