@@ -3,6 +3,10 @@
 ``python writer_child.py PATH loop``: logs cycles forever, printing the cycle index after each
 cycle's messages are all in the file (every RunLog write is flushed to the OS), until killed.
 
+``python writer_child.py PATH chunked``: the default (chunked, zstd) log, cycles forever; after
+every 10th cycle it closes the chunk (``flush``) and prints that cycle's index: every cycle up
+to it is then in the file.
+
 ``python writer_child.py PATH fsize LIMIT``: caps this process's file size at LIMIT bytes (the
 kernel then fails writes with EFBIG, as a full disk fails them with ENOSPC), logs 200 cycles and
 prints one JSON line: whether the log is still enabled, the error's errno, the counts.
@@ -41,17 +45,26 @@ def cycle(log: RunLog, i: int) -> None:
 def main() -> None:
     path, kind = sys.argv[1], sys.argv[2]
     if kind == "loop":
-        with RunLog(path) as log:
+        with RunLog(path, chunk_size=None) as log:  # unchunked: every cycle in the file at once
             i = 0
             while True:
                 cycle(log, i)
                 print(i, flush=True)
                 i += 1
+    elif kind == "chunked":
+        with RunLog(path) as log:
+            i = 0
+            while True:
+                cycle(log, i)
+                if i % 10 == 9:
+                    log.flush()
+                    print(i, flush=True)
+                i += 1
     elif kind == "fsize":
         limit = int(sys.argv[3])
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # fail the write instead of killing us
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
-        with RunLog(path) as log:
+        with RunLog(path, chunk_size=None) as log:
             for i in range(200):
                 cycle(log, i)
         errno = getattr(log.error, "errno", None)

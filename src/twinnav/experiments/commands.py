@@ -14,9 +14,11 @@ from pathlib import Path
 
 from twinnav.agent.checkpoint import save_policy
 from twinnav.agent.config import ConfigError, TD3Config
+from twinnav.agent.export import export_onnx
 from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
 from twinnav.agent.runfolder import resume_config
 from twinnav.agent.train import Trainer, TrainSettings
+from twinnav.dashboard import Dashboard, WebHuman, pace
 from twinnav.errors import UserError
 from twinnav.experiments.evaluate import run_episodes, summarize
 from twinnav.experiments.missions import (
@@ -26,16 +28,18 @@ from twinnav.experiments.missions import (
     summarize_missions,
 )
 from twinnav.experiments.recording import MissionRecorder
+from twinnav.experiments.ros2_mission import Ros2Session, file_world, wants_ros2
 from twinnav.experiments.status import StatusLine, with_status
-from twinnav.human.operators import KeyboardHuman, ScriptedHuman
+from twinnav.human.operators import make_operator
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
 from twinnav.robots.reality import load_profile
 from twinnav.robots.robot_sim import ros2_setup
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import load_scenario
 from twinnav.twin.modes import Mode
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
+from twinnav.types import Outcome
 
 DEFAULT_EVAL_SCENARIOS = ["test-static", "test-close", "test-dense", "test-dynamic"]
 
@@ -231,16 +235,6 @@ def _settings(args):
     return TwinSettings(retrain=RetrainSettings(max_seconds=seconds)) if seconds else None
 
 
-def make_operator(method: str, teleop: str, scenario: str | Scenario, seed: int):
-    """The operator of a ``hitl`` mission (``teleop``: scripted or keyboard); ``None`` otherwise."""
-    if method != "hitl":
-        return None
-    if teleop == "keyboard":
-        return KeyboardHuman()
-    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    return ScriptedHuman(sc.width, sc.height, seed=seed)
-
-
 # -- twin ---------------------------------------------------------------------------------------
 
 
@@ -276,36 +270,56 @@ def twin(args) -> int:
     for option in ("json", "gif", "mp4", "log"):
         check_output_file(getattr(args, option, None), f"--{option}")
     load_profile(args.reality)
+    if not wants_ros2(args):
+        sc = file_world(args, sc)  # a bad map or goal fails here, before the model loads
+        pre = load_pretrained(args.model)
+        return _twin_mission(args, sc, pre, _operator(args, sc), None)
     pre = load_pretrained(args.model)
-    if args.teleop == "web" and args.method == "hitl":
-        from twinnav.dashboard import WebHuman  # the dashboard extra
+    try:
+        with ros2_setup(args) as (config, note):
+            print(f"ROS 2: namespace {config.namespace}, domain {config.domain_id}, {note}",
+                  file=sys.stderr)  # fmt: skip
+            with Ros2Session(args, sc, config).open() as ros:
+                human = ros.human or _operator(args, ros.scenario)
+                return _twin_mission(args, ros.scenario, pre, human, ros)
+    except ValueError as e:  # a bad namespace, domain id or --peer without --interface
+        raise UserError(f"ROS 2 options: {e}") from None
 
-        human = WebHuman()
+
+def _operator(args, sc):
+    """The twin's operator; ``ros2`` is made by the ROS 2 session (``Ros2Session``)."""
+    if args.operator == "web" and args.method == "hitl":
         args.dashboard = True  # the web operator needs the page
-    else:
-        human = make_operator(args.method, args.teleop, sc, args.seed)
+        return WebHuman()
+    if args.operator == "ros2":
+        return None
+    return make_operator(args.method, args.operator, sc, args.seed)
+
+
+def _twin_mission(args, sc, pre, human, ros) -> int:
     recorder = MissionRecorder(sc, gif=args.gif, log=args.log, mp4=getattr(args, "mp4", None))
     status = None if getattr(args, "quiet", False) else StatusLine()
     hooks = MissionHooks(
         on_cycle=with_status(recorder.on_cycle, status),
         on_retrain=status.on_retrain if status else None,
-        on_runtime=_twin_watchers(args),
+        on_runtime=recorder.on_runtime(_twin_watchers(args, ros)),
     )
+    link = ros.link if ros is not None else None
     try:
-        with _robot_setup(args) as ros2_config:
-            rep = run_mission(
-                sc,
-                args.method,
-                pre,
-                settings=_settings(args),
-                reality=args.reality,
-                seed=args.seed,
-                robot=args.robot,
-                human=human,
-                measure_forgetting=args.method != "td3",
-                hooks=hooks,
-                ros2_config=ros2_config,
-            )
+        rep = run_mission(
+            sc,
+            args.method,
+            pre,
+            settings=_settings(args),
+            reality=args.reality,
+            seed=args.seed,
+            robot=args.robot,
+            human=human,
+            measure_forgetting=args.method != "td3",
+            hooks=hooks,
+            ros2_config=ros.config if ros is not None else None,
+            ros2_link=link,
+        )
     finally:
         if hasattr(human, "close"):
             human.close()
@@ -317,20 +331,22 @@ def twin(args) -> int:
             print(f"wrote {path}")
     if args.json:
         write_json(args.json, rep.to_dict())
-    return 0
+    return Outcome(rep.outcome).exit_code  # 0 for a mission that ran; 3 error, 4 robot lost
 
 
-def _twin_watchers(args):
-    """``on_runtime`` of the twin command: stale-data notices, and the dashboard if asked for."""
+def _twin_watchers(args, ros=None):
+    """``on_runtime`` of the twin command: stale-data notices, the live ROS 2 topics, and the
+    dashboard if asked for."""
+    live = ros.live if ros is not None else None
 
     def on_runtime(rt):
         say_stale_data(rt)
+        if live is not None:
+            live.attach(rt)
+        if args.robot != "ros2" and (live is not None or args.dashboard):
+            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
         if not args.dashboard:
             return None
-        from twinnav.dashboard import Dashboard, pace  # the dashboard extra
-
-        if args.robot != "ros2":
-            pace(rt)  # a simulated robot would otherwise run faster than anyone can watch
         dash = Dashboard(rt, host=args.host, port=args.port, token=getattr(args, "token", None),
                          require_token=not getattr(args, "no_token", False))  # fmt: skip
         dash.start()
@@ -343,10 +359,9 @@ def _twin_watchers(args):
 
 
 def export(args) -> int:
-    from twinnav.agent.export import export_onnx  # the onnx extra
-
     check_output_file(args.onnx, "--onnx")
     pre = load_pretrained(args.model)
-    export_onnx(pre.agent, args.onnx, pre.nav.obs_dim)
+    # a policy file loads as an actor-only wrapper: export its actor (a run folder: the agent)
+    export_onnx(getattr(pre.agent, "policy", pre.agent).actor, args.onnx, pre.nav.obs_dim)
     print(f"wrote {args.onnx} (input 'obs' [batch, {pre.nav.obs_dim}], output 'action' [batch, 2])")
     return 0

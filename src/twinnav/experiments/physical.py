@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from twinnav.envs.config import NavConfig
 from twinnav.errors import UserError
 from twinnav.robots.frames import ArenaFrame
+from twinnav.robots.irsim_robot import IrsimRobot
 from twinnav.robots.simulated import SimulatedRobot
 from twinnav.sim.scenario import Scenario
 
@@ -39,20 +40,22 @@ def open_robot(
     nav: NavConfig | None = None,
     ros2_config=None,
     connect_timeout_s: float = ROS2_CONNECT_TIMEOUT_S,
+    ros2_link=None,
 ) -> Iterator[PhysicalRobot]:
     """The robot ``kind`` (sim, irsim, ros2) for a mission on ``scenario``; closed on exit.
 
     ``ros2_config`` (a ``Ros2Config``) says where a ROS 2 robot is; ``None`` takes the defaults
-    and ``ROS_DOMAIN_ID``.
+    and ``ROS_DOMAIN_ID``. ``ros2_link``: an already connected ``Ros2Robot`` to use instead (its
+    owner closes it).
     """
     if kind == "sim":
         robot = SimulatedRobot(scenario, reality, seed=seed, config=nav)
         yield PhysicalRobot(robot, getattr(robot, "goal", scenario.goal), realtime=False)
     elif kind == "irsim":
-        from twinnav.robots.irsim_robot import IrsimRobot  # the irsim extra
-
         robot = IrsimRobot(scenario, reality, seed=seed, config=nav)
         yield PhysicalRobot(robot, getattr(robot, "goal", scenario.goal), realtime=False)
+    elif kind == "ros2" and ros2_link is not None:
+        yield PhysicalRobot(ArenaFrame(ros2_link, scenario.robot), scenario.goal, realtime=True)
     elif kind == "ros2":
         with _ros2_robot(scenario, ros2_config, connect_timeout_s) as robot:
             yield PhysicalRobot(robot, scenario.goal, realtime=True)

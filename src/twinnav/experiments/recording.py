@@ -1,11 +1,20 @@
-"""What a mission leaves behind: an animation (GIF/MP4, :mod:`twinnav.experiments.animation`)
-and an MCAP log, cycle by cycle."""
+"""What a mission leaves behind: an animation of the twin and an MCAP log, cycle by cycle.
+
+The animation (GIF/MP4: the physical world beside the twin) is drawn by ``MissionAnimation``
+(``twinnav.experiments.animation``), fed from ``MissionRecorder.on_cycle``; the log is
+written by ``MissionLog`` (``twinnav.experiments.mission_log``), which also hooks into the
+runtime's mode changes, retraining progress and the human's commands, so a retraining is in the
+log as it happens.
+"""
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
+from typing import Any
 
 from twinnav.experiments.animation import LOOKAHEAD, MODE_COLOURS, MissionAnimation
+from twinnav.experiments.mission_log import MissionLog
 from twinnav.sim.scenario import Scenario
 
 __all__ = ["LOOKAHEAD", "MODE_COLOURS", "MissionRecorder"]
@@ -13,7 +22,13 @@ log = logging.getLogger(__name__)
 
 
 class MissionRecorder:
-    """Pass ``on_cycle`` to the runtime; ``close()`` writes the GIF and closes the log."""
+    """Pass ``on_cycle`` to the runtime; ``close()`` writes the GIF/MP4 and closes the log.
+
+    ``log`` (a path) opens a ``RunLog`` this recorder owns and closes; ``runlog`` shares one
+    (several missions in one file, closed by its owner): either way a new mission starts on the
+    log's timeline now. ``grid`` and ``plan`` (callables of the runtime) give a remembered map
+    and a plan to log when they return one (see ``MissionLog``).
+    """
 
     def __init__(
         self,
@@ -22,12 +37,13 @@ class MissionRecorder:
         log: str | None = None,
         every: int = 1,
         runlog=None,
+        grid: Callable[[Any], Any] | None = None,
+        plan: Callable[[Any], Any] | None = None,
         mp4: str | None = None,
     ):
         self.sc = scenario
         self.gif = gif
         self.animation = MissionAnimation(scenario, gif=gif, mp4=mp4, every=every)
-        self._transitions = 0
         self.runlog = runlog  # shared: closed by its owner
         self._owns_log = False
         if log:
@@ -35,40 +51,35 @@ class MissionRecorder:
             from twinnav.runlog import RunLog
 
             self.runlog = RunLog(log)
+        self.mission_log = None
+        if self.runlog is not None:
+            self.mission_log = MissionLog(self.runlog, scenario.name, grid=grid, plan=plan)
+
+    def attach(self, rt) -> None:
+        """Let the log follow ``rt`` before its first cycle (call it from ``on_runtime``), so a
+        retraining in the very first cycle is logged as it happens too."""
+        if self.mission_log is not None:
+            self.mission_log.attach(rt)
+
+    def on_runtime(self, then: Callable[[Any], Any] | None = None) -> Callable[[Any], Any]:
+        """An ``on_runtime`` hook that attaches the log, then runs ``then(rt)`` (if given) and
+        returns what it returns (its stop function)."""
+
+        def hook(rt):
+            self.attach(rt)
+            return then(rt) if then is not None else None
+
+        return hook
 
     def on_cycle(self, rt, verdict) -> None:
-        if self.runlog is not None:
-            self._log(rt, verdict)
+        if self.mission_log is not None:
+            self.mission_log.on_cycle(rt, verdict)
         self.animation.on_cycle(rt, verdict)
 
-    def _log(self, rt, verdict) -> None:
-        rl = self.runlog
-        t = rt.robot.now()
-        if rt.last_scan is not None:
-            rl.scan(rt.last_scan)
-        if rt.last_odom is not None:
-            rl.odometry(rt.last_odom)
-        rl.command(rt.command[0], rt.command[1], t)
-        if rt.s.method != "td3":
-            static, boxes, moving = rt.twin.obstacles()
-            xy = (rt.last_odom.x, rt.last_odom.y) if rt.last_odom else None
-            rl.obstacles(static + boxes + moving, t, robot_xy=xy)
-        rl.mode(str(rt.modes.mode), t)
-        for tr in rt.modes.log[self._transitions :]:
-            rl.event(
-                {
-                    "time_s": tr.time,
-                    "from": str(tr.source),
-                    "to": str(tr.target),
-                    "reason": tr.reason,
-                },
-                t,
-            )
-        self._transitions = len(rt.modes.log)
-        if verdict is not None and verdict.path:
-            rl.path(verdict.path, t)
-
     def close(self) -> None:
+        """Close the log this recorder opened (idempotent for the log), write the animation."""
+        if self.mission_log is not None:
+            self.mission_log.finish()
         if self.runlog is not None and self._owns_log:
             self.runlog.close()
         self.animation.close()
