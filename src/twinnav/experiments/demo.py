@@ -110,9 +110,10 @@ def run(
         "",
         "![the mission](twin.gif)",
         "",
-        "Grey disc: the physical robot (ground truth, for the picture only); blue: the virtual "
-        "robot at the odometry pose; red/green: mirrored obstacles within/beyond 1.5 m; orange: "
-        "the safety check's look-ahead.",
+        "Left: the physical world (ground truth, for the picture only); right: the twin, the "
+        "virtual robot at the odometry pose; red/green: obstacles within/beyond 1.5 m of the "
+        "robot; orange: the safety check's look-ahead; light blue: the lidar (every 6th ray, "
+        "every return a dot).",
     ]
     write_text(out / "summary.md", "\n".join(md) + "\n")
     write_json(out / "summary.json", rep.to_dict())
