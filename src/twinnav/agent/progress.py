@@ -10,6 +10,7 @@ printed every ``plain_every`` seconds, with the same figures and an ETA from the
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -24,6 +25,16 @@ def _tqdm():
     except ImportError:  # a core dependency, but a stripped environment still trains
         return None
     return tqdm
+
+
+def _width(stream) -> dict:
+    """tqdm's size options: the terminal's, or 100 x 24 where it reports none (a pty without
+    a size, e.g. under ``script``, would otherwise get an empty or hidden bar)."""
+    try:
+        cols = os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, OSError, ValueError):
+        cols = 0
+    return {"dynamic_ncols": True} if cols > 0 else {"ncols": 100, "nrows": 24}
 
 
 def _minutes(s: float) -> str:
@@ -65,9 +76,9 @@ class TrainProgress:
                 initial=int(UNITS * self._frac0),
                 file=self.stream,
                 desc="train",
-                bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}<{remaining} {postfix}",
-                dynamic_ncols=True,
+                bar_format="{desc} {percentage:3.0f}%|{bar}| {elapsed}<{remaining}{postfix}",
                 leave=True,
+                **_width(self.stream),
             )
 
     def fraction(self, episodes: int, elapsed: float) -> float:
