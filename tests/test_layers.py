@@ -55,6 +55,7 @@ OPTIONAL_EXTRAS = (
     "torch.utils.tensorboard",
     "playwright",
     "tqdm",
+    "imageio_ffmpeg",
 )
 # Function-local imports of nothing optional, each with why it stays: file -> (modules, reason).
 LOCAL_IMPORTS_KEPT: dict[str, tuple[frozenset[str], str]] = {

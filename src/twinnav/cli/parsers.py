@@ -48,6 +48,13 @@ def _retrain_seconds(s, default: float | None) -> None:
     )  # fmt: skip
 
 
+def _quiet(s) -> None:
+    s.add_argument(
+        "--quiet", action="store_true",
+        help="no status line (mode, clearance, goal distance, retraining) once a second",
+    )  # fmt: skip
+
+
 def add_demo(sub) -> None:
     s = sub.add_parser(
         "demo",
@@ -156,6 +163,7 @@ def add_eval(sub) -> None:
     s.add_argument("--json", type=v.text, help="write the report to this JSON file")
     s.add_argument("--log", type=v.text, help="record the missions to this MCAP file")
     _retrain_seconds(s, None)
+    _quiet(s)
     add_ros2_arguments(s, v.domain_id, v.interface)  # where the robot is, with --robot ros2
     s.set_defaults(run="twinnav.cli.learning:evaluate")
 
@@ -194,6 +202,7 @@ def add_twin(sub) -> None:
                    help="the goal in the map frame, or `ros`: the next goal_pose (rviz2's 2D "
                    "Goal Pose); with --map the default is ros")  # fmt: skip
     s.add_argument("--gif", type=v.text, help="write an animated GIF of the mission")
+    s.add_argument("--mp4", type=v.text, help="write an MP4 of the mission (needs the video extra)")
     s.add_argument("--json", type=v.text, help="write the mission report as JSON")
     s.add_argument("--log", type=v.text, help="record the mission to this MCAP file")
     s.add_argument("--dashboard", action="store_true", help="serve the live web dashboard")
@@ -206,6 +215,7 @@ def add_twin(sub) -> None:
     add_ros2_arguments(s, v.domain_id, v.interface)
     _retrain_seconds(s, None)
     _planner(s)
+    _quiet(s)
     s.set_defaults(run="twinnav.cli.missions:twin")
 
 
@@ -214,11 +224,11 @@ def add_reproduce(sub) -> None:
         "reproduce",
         help="the paper's comparison: TD3, TD3DT and the human-assisted twin on the test scenes",
         description="Evaluate TD3, TD3DT and hitl (scripted operator) on the test scenarios over "
-        "seeds; write DIR/README.md (Table III with 95 %% intervals, figures) and results.json.",
+        "seeds; write DIR/README.md (Table III with 95 % intervals, figures) and results.json.",
     )
     s.add_argument("--out", required=True, type=v.text, help="output folder")
     s.add_argument("--force", action="store_true", help="overwrite a report already in --out")
-    s.add_argument("--quick", action="store_true", help="1 seed, short retraining (~10 min)")
+    s.add_argument("--quick", action="store_true", help="1 seed, short retraining (2-6 min)")
     s.add_argument("--seeds", type=v.seeds, default=None, help="seeds per scenario (default 3)")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--pretrained", action="store_true", help="use the shipped model (default)")

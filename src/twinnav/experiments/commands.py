@@ -30,6 +30,7 @@ from twinnav.experiments.missions import (
 from twinnav.experiments.planner_report import per_family, suite_scenarios
 from twinnav.experiments.recording import MissionRecorder
 from twinnav.experiments.ros2_mission import Ros2Session, file_world, wants_ros2
+from twinnav.experiments.status import StatusLine, with_status
 from twinnav.human.operators import make_operator
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
@@ -187,6 +188,9 @@ def _eval_missions(args, pre, scenarios, ros2_config) -> list:
                     world = sc if isinstance(sc, Scenario) else load_scenario(sc)
                     hooks.on_cycle = MissionRecorder(world, runlog=runlog).on_cycle
                     runlog.event({"mission": world.name, "method": args.method, "seed": seed}, 0.0)
+                status = None if getattr(args, "quiet", False) else StatusLine(label=f"{sc}:{seed}")
+                hooks.on_cycle = with_status(hooks.on_cycle, status)
+                hooks.on_retrain = status.on_retrain if status else None
                 human = make_operator(args.method, getattr(args, "operator", "scripted"), sc, seed)
                 rep = run_mission(
                     sc,
@@ -294,7 +298,7 @@ def say_stale_data(rt, out=None) -> None:
 
 def twin(args) -> int:
     sc = load_scenario(args.scenario)
-    for option in ("json", "gif", "log"):
+    for option in ("json", "gif", "mp4", "log"):
         check_output_file(getattr(args, option, None), f"--{option}")
     load_profile(args.reality)
     if not wants_ros2(args):
@@ -324,9 +328,13 @@ def _operator(args, sc):
 
 
 def _twin_mission(args, sc, pre, human, ros) -> int:
-    recorder = MissionRecorder(sc, gif=args.gif, log=args.log)
-    hooks = MissionHooks(on_cycle=recorder.on_cycle,
-                         on_runtime=recorder.on_runtime(_twin_watchers(args, ros)))  # fmt: skip
+    recorder = MissionRecorder(sc, gif=args.gif, log=args.log, mp4=getattr(args, "mp4", None))
+    status = None if getattr(args, "quiet", False) else StatusLine()
+    hooks = MissionHooks(
+        on_cycle=with_status(recorder.on_cycle, status),
+        on_retrain=status.on_retrain if status else None,
+        on_runtime=recorder.on_runtime(_twin_watchers(args, ros)),
+    )
     link = ros.link if ros is not None else None
     try:
         rep = run_mission(
@@ -348,8 +356,10 @@ def _twin_mission(args, sc, pre, human, ros) -> int:
             human.close()
         recorder.close()
     print(rep.summary())
-    if args.gif:
-        print(f"wrote {args.gif}")
+    for option in ("gif", "mp4"):
+        path = getattr(args, option, None)
+        if path and Path(path).exists():
+            print(f"wrote {path}")
     if args.json:
         write_json(args.json, rep.to_dict())
     return Outcome(rep.outcome).exit_code  # 0 for a mission that ran; 3 error, 4 robot lost

@@ -10,7 +10,6 @@ mission-level figures, and PNG figures; ``DIR/results.json`` every number.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import time
 from pathlib import Path
@@ -28,9 +27,9 @@ from twinnav.experiments.execution import (
     run_tasks,
     worker_cache,
 )
+from twinnav.experiments.figures import paper_figures
 from twinnav.experiments.missions import (
     COLLISION,
-    DEFAULT_MODEL,
     SUCCESS,
     load_pretrained,
     rehearsal_buffers,
@@ -40,11 +39,10 @@ from twinnav.experiments.planner_report import comparison_section, family_of, re
 from twinnav.experiments.planner_report import suite_scenarios as _suite
 from twinnav.experiments.stats import mean_ci, wilson
 from twinnav.human.operators import make_operator
-from twinnav.io import atomic_write, write_json, write_text
+from twinnav.io import write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
-from twinnav.sim.render import Frame, draw, save_png
-from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario
+from twinnav.sim.scenario import Scenario, load_scenario
 from twinnav.twin.navigation import split_method
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
@@ -170,7 +168,8 @@ def run(
         if suite is None
         else list({family_of(sc.name): sc for sc in reversed(scenarios)}.values())
     )
-    figures = _figures(out, missions, shown, model)  # the suite: one world of each family
+    # the suite: one world of each family
+    figures = paper_figures(out, missions, shown, model, METHODS, LABELS)
     results["figures"] = figures
     write_json(out / "results.json", results)
     section = comparison_section(missions, methods, "family" if suite else "scenario")
@@ -313,122 +312,6 @@ def _readme(res: dict, figures: dict) -> str:
     for title, f in figures.items():
         L += [f"### {title}", "", f"![{title}]({f})", ""]
     return "\n".join(L) + "\n"
-
-
-def _figures(out: Path, missions: list[dict], scenarios, model) -> dict:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figs = {}
-    # 1. training rewards: pre-training (shipped model's curve) and the retraining episodes
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
-    curve = _pretraining_curve(model)
-    if curve is not None:
-        ep, ret = curve
-        k = min(50, len(ret))
-        axes[0].plot(ep, ret, color="#bcd", lw=0.5)
-        axes[0].plot(
-            ep[k - 1 :],
-            np.convolve(ret, np.ones(k) / k, "valid"),
-            color="#1f4e9c",
-            lw=2,
-            label=f"TD3 pre-training (mean of {k})",
-        )
-        axes[0].legend(loc="lower right")
-    axes[0].set(
-        title="Phase 1: pre-training (shared by all methods)", xlabel="episode", ylabel="return"
-    )
-    for m, col in (("td3dt", "#c60"), ("hitl", "#2a2")):
-        rets = [
-            x
-            for d in missions
-            if d["method"] == m
-            for r in d["retrainings"]
-            for x in r.get("episode_returns", [])
-        ]
-        if rets:
-            k = min(20, len(rets))
-            axes[1].plot(
-                np.convolve(rets, np.ones(k) / k, "valid"),
-                color=col,
-                lw=2,
-                label=f"{LABELS[m]} (mean of {k})",
-            )
-    axes[1].set(title="Retraining in the twin", xlabel="retraining episode", ylabel="return")
-    axes[1].legend(loc="lower right")
-    for a in axes:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    with atomic_write(out / "training.png") as f:
-        fig.savefig(f, format="png")
-    plt.close(fig)
-    figs["Training rewards"] = "training.png"
-    # 2. trajectories of the three methods on each scene (seed 0)
-    colours = {"td3": (200, 60, 40), "td3dt": (230, 140, 0), "hitl": (40, 150, 40)}
-    for sc_name in scenarios:
-        sc = sc_name if isinstance(sc_name, Scenario) else load_scenario(sc_name)
-        sc_name = sc.name
-        paths = []
-        for m in METHODS:
-            d = next(
-                (
-                    d
-                    for d in missions
-                    if d["scenario"] == sc_name and d["method"] == m and d["seed"] == 0
-                ),
-                None,
-            )
-            if d and d["trajectory"]:
-                paths.append(([tuple(p[:2]) for p in d["trajectory"]], colours[m]))
-        frame = Frame(
-            sc.width,
-            sc.height,
-            [o for o in sc.obstacles if isinstance(o, Circle)],
-            [o for o in sc.obstacles if isinstance(o, Box)],
-            [Circle(m.x, m.y, m.radius) for m in sc.dynamic],
-            sc.robot,
-            sc.goal,
-            extra_paths=paths,
-            caption=f"{sc_name}: TD3 red, TD3DT orange, human-assisted twin green",
-        )
-        name = f"trajectories-{sc_name}.png"
-        save_png(draw(frame, scale=24), out / name)
-        figs[f"Trajectories on {sc_name}"] = name
-    # 3. a timeline of modes for one retraining
-    d = next((d for d in missions if d["method"] == "hitl" and d["retrainings"]), None)
-    if d is not None:
-        fig, ax = plt.subplots(figsize=(9, 2.2), dpi=100)
-        levels = {"AUTONOMOUS": 0, "HALTED": 1, "RETRAINING": 2, "HUMAN": 3, "DONE": 0}
-        ts = [(t["time_s"], t["to"]) for t in d["transitions"]]
-        xs, ys = [0.0], [0]
-        for t, mode in ts:
-            xs += [t, t]
-            ys += [ys[-1], levels.get(mode, 0)]
-        ax.plot(xs, ys, drawstyle="default", color="#333")
-        ax.set_yticks(range(4), ["AUTONOMOUS", "HALTED", "RETRAINING", "HUMAN"])
-        ax.set(xlabel="mission time [s]", title=f"Modes: hitl on {d['scenario']}, seed {d['seed']}")
-        ax.grid(alpha=0.3)
-        fig.tight_layout()
-        with atomic_write(out / "timeline.png") as f:
-            fig.savefig(f, format="png")
-        plt.close(fig)
-        figs["Mode timeline of one retraining"] = "timeline.png"
-    return figs
-
-
-def _pretraining_curve(model):
-    base = Path(model) if model else DEFAULT_MODEL
-    for p in (base / "metrics.csv", base.parent / "metrics.csv"):
-        if p.is_file():
-            rows = list(csv.DictReader(open(p)))
-            if rows:
-                return (
-                    np.array([int(r["episode"]) for r in rows]),
-                    np.array([float(r["return"]) for r in rows]),
-                )
-    return None
 
 
 def main(args) -> int:
