@@ -22,7 +22,7 @@ PACKAGE = SRC / "twinnav"
 # Bottom to top. A package imports its own modules, lower layers, and, in the foundation only,
 # the other foundation modules (a cycle among those is caught by the cycle test).
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "io", "types", "yamlfiles", "outputs"),
+    ("errors", "io", "types", "yamlfiles", "outputs", "interrupts"),
     ("planning",),
     ("sim",),
     ("envs",),

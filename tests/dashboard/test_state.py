@@ -16,8 +16,8 @@ def _cycle(rt, history, n):
     for _ in range(n):
         assert rt.cycle() is None
         history.record(rt)
-        rt.robot.advance(rt.s.control_dt)
-        rt.clock += rt.s.control_dt
+        rt.robot.advance(rt.settings.control_dt)
+        rt.clock += rt.settings.control_dt
 
 
 def test_state_is_plain_json_with_the_twin_the_scan_and_colours(still_runtime):

@@ -51,7 +51,7 @@ TIMEOUT = 10.0  # [s] generous bound for start-up and discovery
 WATCHDOG = 0.5  # [s] robot-sim's on-board cmd_vel timeout (the A200's)
 CYCLE = 0.1  # [s] physics step: odometry is sampled at its end
 SLACK = 0.15  # [s] loop turn (20 ms), transport, scheduling on a loaded 2-core machine
-STALE = SafetyCheck().s.stale_after_s  # [s] the twin's threshold, 0.3 s
+STALE = SafetyCheck().settings.stale_after_s  # [s] the twin's threshold, 0.3 s
 NS_SHARED = "/t_robot_sim_shared"
 
 
@@ -419,7 +419,7 @@ def test_twin_halts_when_the_robot_process_dies_and_resumes_with_a_new_one(dds_u
         assert robot.latest_odometry().x < 2.65 < before
         wait_for(lambda: not lost())
     finally:
-        rt.s.max_steps = 0  # ends run() after the current cycle
+        rt.settings.max_steps = 0  # ends run() after the current cycle
         mission.join(TIMEOUT)
         robot.close()
         sim.kill()

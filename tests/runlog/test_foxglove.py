@@ -276,9 +276,6 @@ def test_a_twin_stopped_by_sigterm_leaves_a_log_with_a_summary(tmp_path):
         deadline = time.monotonic() + 120
         while readable(path) == 0 and child.poll() is None and time.monotonic() < deadline:
             time.sleep(0.1)
-        # one more chunk's time, so the stop lands in the mission's steady cycles rather than
-        # in the compilation of its first one
-        time.sleep(1.0)
         assert child.poll() is None, "the mission ended before it could be stopped"
         child.send_signal(signal.SIGTERM)
         _, err = child.communicate(timeout=60)

@@ -1,6 +1,7 @@
 """SIGTERM and SIGHUP stop a command the way Ctrl-C does.
 
-While a command runs, both signals raise ``KeyboardInterrupt`` in the main thread, so every
+While a command runs, all three signals raise ``KeyboardInterrupt`` in the main thread (held
+back while a :func:`twinnav.interrupts.deferred` section finishes, a log record say), so every
 existing Ctrl-C path (the twin's zero-velocity stop and message, the trainer's last checkpoint,
 ``finally`` blocks removing temp files) runs for them too. The exit code is 128 + the signal's
 number (130 SIGINT, 143 SIGTERM, 129 SIGHUP), as a shell reports a process killed by it.
@@ -13,7 +14,11 @@ import signal
 import threading
 from collections.abc import Iterator
 
-STOP_SIGNALS = tuple(s for s in (signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s)
+from twinnav.interrupts import interrupt_now
+
+STOP_SIGNALS = tuple(
+    s for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)) if s
+)
 
 
 class StopRequest:
@@ -41,7 +46,8 @@ def stop_on_signals() -> Iterator[StopRequest]:
 
     def handler(signum, _frame):
         request.signum = signum
-        raise KeyboardInterrupt(signal.Signals(signum).name)
+        if interrupt_now(signal.Signals(signum).name):  # else raised once a section ends
+            raise KeyboardInterrupt(signal.Signals(signum).name)
 
     previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     try:

@@ -126,7 +126,9 @@ class Dashboard:
         if human is None and isinstance(runtime.human, WebHuman):
             human = runtime.human
         self.human = human
-        self.send_period = float(runtime.s.control_dt if send_period is None else send_period)
+        self.send_period = float(
+            runtime.settings.control_dt if send_period is None else send_period
+        )
         self.build_period = 0.5 * self.send_period  # [s] states built at most this often
         self.control_rate = float(control_rate)
         self.quiet = quiet
@@ -523,7 +525,7 @@ def pace(runtime, speed: float = 1.0) -> None:
     if not speed > 0:
         raise ValueError(f"speed must be > 0, got {speed}")
     prev = runtime.on_cycle
-    period = runtime.s.control_dt / speed  # [s] of wall time per control cycle
+    period = runtime.settings.control_dt / speed  # [s] of wall time per control cycle
     last = time.perf_counter()
 
     def on_cycle(rt, verdict):

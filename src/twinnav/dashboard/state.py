@@ -125,7 +125,7 @@ def state_from_runtime(runtime, history: History | None = None,
     human = runtime.human
     teleop = getattr(human, "teleop", None)
     engaged = bool(teleop is not None and teleop.engaged)
-    dt = runtime.s.control_dt
+    dt = runtime.settings.control_dt
     steps = history.steps if history else None
     metrics = {
         "clock": _f(runtime.clock),
@@ -144,7 +144,7 @@ def state_from_runtime(runtime, history: History | None = None,
         "badge": _badge(mode, human, teleop),
         "reason": runtime.modes.reason,
         "estop": runtime.estopped,
-        "method": runtime.s.method,
+        "method": runtime.settings.method,
         "robot": robot,
         "scan": _scan_points(runtime.last_scan, odom, history, runtime.twin),
         "twin": twin,
@@ -212,9 +212,9 @@ def _retrain_block(runtime, history: History | None, active: bool) -> dict:
             "successes": int(st.get("successes", 0)),
             "updates": int(st.get("updates", 0)),
             "seconds": _f(seconds),
-            "max_episodes": runtime.s.retrain.max_episodes,
+            "max_episodes": runtime.settings.retrain.max_episodes,
             "budget_used": _f(st.get("budget_used")),  # share of the experience budget
-            "max_seconds": _f(runtime.s.retrain.max_seconds),
+            "max_seconds": _f(runtime.settings.retrain.max_seconds),
         }
     if runtime.retrainings:
         r = runtime.retrainings[-1]
@@ -243,7 +243,7 @@ def _human_block(runtime, human, teleop) -> dict | None:
 
 
 def _clearance(runtime) -> float:
-    if runtime.s.method != "td3":
+    if runtime.settings.method != "td3":
         return runtime.twin.clearance
     scan = runtime.last_scan
     r = np.asarray(scan.ranges, dtype=np.float64) if scan is not None else np.empty(0)

@@ -116,7 +116,7 @@ class MissionAnimation:
         ranges = scan.ranges if scan is not None else None
         stamp = scan.stamp if scan is not None else None
         odom_pose = (odom.x, odom.y, odom.yaw)
-        if rt.s.method == "td3":
+        if rt.settings.method == "td3":
             static, boxes, moving = [], [], []
         else:
             static, boxes, moving = rt.twin.obstacles()
@@ -126,7 +126,7 @@ class MissionAnimation:
             sc.width, sc.height, static, boxes, moving, odom_pose, sc.goal, angles, ranges,
             list(self.trail), paths, caption=f"TWIN  {mode}   t = {rt.clock:.1f} s",
             caption_color=colour,
-            labels=[*textwrap.wrap(text, 64), f"method {rt.s.method}, virtual robot at the "
+            labels=[*textwrap.wrap(text, 64), f"method {rt.settings.method}, virtual robot at the "
                     "odometry pose" + (", localised" if rt.localizer is not None else "")],
             scan_pose=self.odom_poses.at(stamp) if stamp is not None else None,
             ray_step=RAY_STEP,

@@ -102,16 +102,20 @@ class MissionLog:
             self._odom = rt.last_odom
             rl.odometry(rt.last_odom, stamp=max(0.0, t + age(rt.last_odom.stamp)))
         rl.command(rt.command[0], rt.command[1], t)
-        if rt.s.method != "td3":
+        if rt.settings.method != "td3":
             static, boxes, moving = rt.twin.obstacles()
             xy = (rt.last_odom.x, rt.last_odom.y) if rt.last_odom else None
             rl.obstacles(static + boxes + moving, t, robot_xy=xy)
         rl.mode(str(rt.modes.mode), t)
-        clearance = getattr(rt.twin, "clearance", None) if rt.s.method != "td3" else None
+        clearance = getattr(rt.twin, "clearance", None) if rt.settings.method != "td3" else None
         if isinstance(clearance, int | float) and math.isfinite(clearance):
             rl.clearance(clearance, t)  # td3 drives without the twin: no clearance there
         if verdict is not None and verdict.path:
             rl.path(verdict.path, t)
+        nav = getattr(getattr(rt, "navigator", None), "last", None)  # the twin's own plan
+        if nav is not None and nav.path and list(nav.path) != self._plan_last:
+            rl.plan(nav.path, t)
+            self._plan_last = list(nav.path)
         events = getattr(rt, "events", None)
         if isinstance(events, list):
             for event in events[self._events :]:

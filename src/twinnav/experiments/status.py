@@ -73,7 +73,7 @@ class StatusLine:
 
 
 def _clearance(rt) -> float:
-    if rt.s.method != "td3":
+    if rt.settings.method != "td3":
         return rt.twin.clearance
     scan = rt.last_scan
     r = np.asarray(scan.ranges, dtype=np.float64) if scan is not None else np.empty(0)

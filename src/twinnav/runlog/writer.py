@@ -70,6 +70,7 @@ from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from twinnav import __version__
+from twinnav.interrupts import deferred
 from twinnav.robots.base import Odometry, Scan
 from twinnav.robots.ros2 import messages as ros
 from twinnav.robots.ros2.messages import NANOSEC_PER_SEC
@@ -341,7 +342,7 @@ class RunLog:
 
     def close(self) -> None:
         """Write the summary and footer and close the file; idempotent, never raises."""
-        with self._lock:
+        with deferred(), self._lock:
             writer, self._writer = self._writer, None
             if writer is not None:
                 try:
@@ -391,7 +392,7 @@ class RunLog:
             if first:
                 logger.warning("run log %s: dropped a %s message (%s)", self.filename, topic, error)
             return False
-        with self._lock:
+        with deferred(), self._lock:  # a stop signal waits until the record is whole
             if self._writer is None:
                 return False
             try:

@@ -161,11 +161,6 @@ class Retrainer:
         # the latest validation rollout: the closest it came to the goal [m], states along it
         self.last_rollout: tuple[float, list[dict]] = (float("inf"), [])
 
-    @property
-    def s(self) -> RetrainSettings:
-        """Read-only alias of ``settings`` (old name, kept while callers move over)."""
-        return self.settings
-
     def validate(self, source: NavCore, snap: dict) -> tuple[bool, int]:
         """Deterministic rollout from the snapshot: (reached the goal, steps).
 

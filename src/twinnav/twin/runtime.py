@@ -182,11 +182,6 @@ class TwinRuntime:
         self.on_retrain_status: Callable[[dict], None] | None = None
 
     @property
-    def s(self) -> TwinSettings:
-        """Read-only alias of ``settings`` (old name, kept while callers move over)."""
-        return self.settings
-
-    @property
     def occupancy(self):
         """The remembered map (an ``OccupancyMap``) with a planner, else None (mission logs
         record it on ``/twin/map``)."""

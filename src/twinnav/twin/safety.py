@@ -60,11 +60,6 @@ class SafetyCheck:
         self._best_distance = float("inf")
         self._best_time = 0.0
 
-    @property
-    def s(self) -> SafetySettings:
-        """Read-only alias of ``settings`` (old name, kept while callers move over)."""
-        return self.settings
-
     def reset_progress(self, now: float, distance: float) -> None:
         self._best_distance, self._best_time = distance, now
 
