@@ -333,3 +333,17 @@ def test_throttled_log_says_how_many_lines_it_left_out(caplog):
     messages = [r.getMessage() for r in caplog.records]
     assert messages[0] == "same thing" and messages[1] == "another kind"
     assert messages[2].startswith("same thing (and 49 more like it in the last")
+
+
+def test_websocket_replies_are_strict_json_even_for_a_nan_from_the_page(dash):
+    def refuse(name):
+        raise ValueError(name)
+
+    with _ws(dash) as conn:  # Python's json reads NaN from a page; the reply must not echo it
+        conn.send('{"type": "estop", "id": NaN}')
+        deadline = time.monotonic() + 3
+        while True:
+            msg = json.loads(conn.recv(timeout=3), parse_constant=refuse)
+            if msg["type"] != "state" or time.monotonic() > deadline:
+                break
+    assert msg["type"] in ("ok", "error") and msg.get("id") is None

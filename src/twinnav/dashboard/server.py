@@ -39,7 +39,6 @@ from __future__ import annotations
 import asyncio
 import errno
 import ipaddress
-import json
 import logging
 import math
 import secrets
@@ -63,6 +62,7 @@ from twinnav.dashboard.protocol import (
 from twinnav.dashboard.state import RETRAINING_MODES, History, state_from_runtime
 from twinnav.dashboard.web_human import WebHuman
 from twinnav.errors import UserError
+from twinnav.io import dumps_strict
 from twinnav.twin.modes import Transition
 
 log = logging.getLogger(__name__)
@@ -391,7 +391,7 @@ class Dashboard:
                 data = msg.get("text") if msg.get("text") is not None else msg.get("bytes")
                 reply, close = self._handle(data, limiter)
                 if reply is not None:
-                    await ws.send_text(json.dumps(reply))
+                    await ws.send_text(dumps_strict(reply))
                 if close:
                     await ws.close(code=POLICY_VIOLATION)
                     break
@@ -485,8 +485,7 @@ class Dashboard:
         """The newest state as a message, serialized once per version for all clients."""
         version, state = self.mailbox.latest()
         if version != self._json_cache[0]:
-            text = json.dumps({"type": "state", "state": state}, allow_nan=False,
-                              separators=(",", ":"))  # fmt: skip
+            text = dumps_strict({"type": "state", "state": state}, separators=(",", ":"))
             self._json_cache = (version, text)
         return self._json_cache
 

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import signal
@@ -47,6 +46,7 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, TextIO
 
 from twinnav.errors import TwinnavError
+from twinnav.io import dumps_strict
 from twinnav.robots.frames import relative
 from twinnav.robots.ros2.setup import add_ros2_arguments, ros2_setup
 from twinnav.sim.rosmap import load_map, world_from_map
@@ -288,7 +288,7 @@ def run_robot_sim(
     stream = out or sys.stdout
 
     def emit(record: dict) -> None:
-        line = json.dumps(record) if json_lines else format_event(record)
+        line = event_line(record, json_lines)
         print(line, file=stream, flush=True)
 
     robot = SimulatedRobot(scenario, reality, seed=seed, config=nav)
@@ -338,6 +338,11 @@ def _start_record(node, robot, scenario, reality, seed, dds_note) -> dict:
 def _rounded(*values: float, digits: int = 4) -> list[float]:
     """Values rounded for a status line (0.1 mm, 0.1 mrad)."""
     return [round(float(v), digits) for v in values]
+
+
+def event_line(record: dict, json_lines: bool) -> str:
+    """One stdout line: strict JSON (NaN and infinities as null) or the readable form."""
+    return dumps_strict(record) if json_lines else format_event(record)
 
 
 def format_event(record: dict) -> str:

@@ -14,13 +14,13 @@ Every builder is pure (data in, message out) so the live ROS 2 topics publish th
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from twinnav.io import dumps_strict
 from twinnav.robots.base import Odometry
 from twinnav.robots.ros2 import messages as ros
 from twinnav.robots.ros2.messages import (
@@ -177,7 +177,7 @@ def event_json(event: Mapping[str, Any] | Any) -> str:
     """
     if dataclasses.is_dataclass(event) and not isinstance(event, type):
         event = dataclasses.asdict(event)
-    return json.dumps(dict(event), default=str)
+    return dumps_strict(dict(event), default=str)
 
 
 def world_markers(

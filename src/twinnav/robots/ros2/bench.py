@@ -12,7 +12,6 @@ Run: ``python -m twinnav.robots.ros2.bench [n] [beams] [rate_hz]``.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import subprocess
@@ -24,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from twinnav.io import dumps_strict
 from twinnav.robots.base import Odometry, Scan
 from twinnav.robots.ros2.config import Ros2Config, domain_id_for_process, write_dds_config
 
@@ -165,8 +165,13 @@ def bench_latency(
     }
 
 
+def report_text(report: dict) -> str:
+    """The printed report: indented strict JSON (a NaN latency reads as null)."""
+    return dumps_strict(report, indent=2)
+
+
 if __name__ == "__main__":
     args = [float(a) for a in sys.argv[1:4]]
     keys = ("n", "beams", "rate_hz")
     options = {k: (int(a) if k != "rate_hz" else a) for k, a in zip(keys, args, strict=False)}
-    print(json.dumps(bench_latency(**options), indent=2))
+    print(report_text(bench_latency(**options)))
