@@ -6,7 +6,8 @@ Phases, by folder:
 * ``robots/``, ``twin/`` -- mirror the physical robot in a twin, check, retrain (phase 2)
 * ``human/`` -- human-assisted retraining (phase 3)
 
-Importing the package registers the Gymnasium ids (``twinnav/LidarNav-v0``); that imports
+Importing the package registers the Gymnasium ids (``twinnav/LidarNav-v0``, one per suite family:
+``twinnav/LidarNav-UTrap-v0``, ...); that imports
 gymnasium alone, not torch, numba or the simulator (docs/GYM.md).
 """
 
