@@ -5,6 +5,7 @@ not resolve itself. Real twin missions with the shipped model and scripted walke
 import pytest
 
 from twinnav.envs.config import NavConfig
+from twinnav.experiments.missions import load_pretrained
 from twinnav.robots.base import Odometry
 from twinnav.sim.scenario import Box, MovingCircle, Scenario
 from twinnav.twin.mirror import VirtualTwin
@@ -29,10 +30,8 @@ HEAD_ON = MovingCircle(0.3, 0.5, 10.0, 5.7, ((10.0, 5.7), (1.0, 5.7)), False)
 
 
 @pytest.fixture(scope="module")
-def pre():
-    from twinnav.experiments.missions import load_pretrained
-
-    return load_pretrained()
+def pre(shipped_model):
+    return load_pretrained(shipped_model)
 
 
 def _modes(rep) -> list[str]:
