@@ -165,6 +165,7 @@ def add_eval(sub) -> None:
     _retrain_seconds(s, None)
     _quiet(s)
     add_ros2_arguments(s, v.domain_id, v.interface)  # where the robot is, with --robot ros2
+    _execution_arguments(s, "local worker processes (default: 1, in this process)")
     s.set_defaults(run="twinnav.cli.learning:evaluate")
 
 
@@ -249,12 +250,10 @@ def add_reproduce(sub) -> None:
     s.set_defaults(run="twinnav.cli.missions:reproduce")
 
 
-def _execution_arguments(s) -> None:
+def _execution_arguments(s, workers_help: str = "local worker processes (default: cores)") -> None:
     """--workers / --ray: where the tasks run (docs/CLUSTER.md)."""
     g = s.add_mutually_exclusive_group()
-    g.add_argument(
-        "--workers", type=v.workers, default=None, help="local worker processes (default: cores)"
-    )
+    g.add_argument("--workers", type=v.workers, default=None, help=workers_help)
     g.add_argument("--ray", metavar="ADDRESS", type=v.text, help="run on Ray: an address or auto")
 
 

@@ -20,6 +20,7 @@ from twinnav.agent.runfolder import resume_config
 from twinnav.agent.train import Trainer, TrainSettings
 from twinnav.dashboard import Dashboard, WebHuman, pace
 from twinnav.errors import UserError
+from twinnav.experiments import eval_layer
 from twinnav.experiments.evaluate import run_episodes, summarize
 from twinnav.experiments.missions import (
     MissionHooks,
@@ -151,15 +152,26 @@ def evaluate(args) -> int:
     check_output_file(getattr(args, "log", None), "--log")
     if args.reality is not None:
         load_profile(args.reality)  # a bad profile fails here, before the model loads
+    backend = eval_layer.backend_for(args) if eval_layer.wants_layer(args) else None
     pre = load_pretrained(args.model)
     if args.method == "td3" and args.reality is None and args.robot == "sim":
-        episodes = run_episodes(pre.agent.act, scenarios, args.episodes, args.seed, pre.nav)
+        if backend is not None:  # --workers N / --ray: one task per scenario
+            episodes = eval_layer.layer_episodes(
+                backend, args.model, scenarios, args.episodes, args.seed
+            )
+        else:
+            episodes = run_episodes(pre.agent.act, scenarios, args.episodes, args.seed, pre.nav)
         report = {"method": "td3", "world": "simulation", **summarize(episodes)}
         if getattr(args, "suite", None):
             report["per_family"] = per_family(episodes, summarize)
     else:
-        with _robot_setup(args) as ros2_config:
-            reports = _eval_missions(args, pre, scenarios, ros2_config)
+        if backend is not None:  # --workers N / --ray: one task per mission
+            reports = eval_layer.layer_missions(
+                backend, args, args.model, scenarios, _planner(args)
+            )
+        else:
+            with _robot_setup(args) as ros2_config:
+                reports = _eval_missions(args, pre, scenarios, ros2_config)
         report = {
             "method": method_name(args.method, _planner(args)),
             "world": f"{args.robot}, reality {args.reality or 'default'}",
