@@ -1,9 +1,13 @@
 """The execution layer on its two backends: a local process pool and a real two-node local Ray
 (a head and a second node on this machine, 1 CPU each); no mocks."""
 
+import csv
+import json
 import os
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 
@@ -21,6 +25,13 @@ TINY = """
 seeds: 1
 config: {hidden: [16, 16], replay_size: 2000, priority_size: 2000}
 train: {episodes: 2, envs: 2, learning_starts: 20, eval_every: 0, nav: {max_steps: 20}}
+eval: {scenarios: [test-static], episodes: 1}
+"""
+LONGER = """
+seeds: 1
+config: {hidden: [16, 16], replay_size: 2000, priority_size: 2000}
+train: {episodes: 10, envs: 1, learning_starts: 20, eval_every: 0, checkpoint_every: 2,
+        nav: {max_steps: 20}}
 eval: {scenarios: [test-static], episodes: 1}
 """
 
@@ -162,6 +173,42 @@ def test_ray_retries_a_killed_worker(ray_cluster):
     assert outs[0].attempts == 2 and "WorkerCrashedError" in outs[0].retries[0]
 
 
+def test_ray_interrupt_cancels_its_running_tasks_and_keeps_what_finished(ray_cluster, tmp_path):
+    tasks = [
+        Task("quick", PROBE, {"files": {"done.txt": "kept"}}, tmp_path / "quick"),
+        Task("slow", PROBE, {"sleep_s": 60, "files": {"x.txt": "x"}}, tmp_path / "slow"),
+    ]
+    seen = []
+
+    def interrupt(o):  # Ctrl-C arrives once the quick task is back
+        seen.append((o.key, o.status))
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_tasks(tasks, ray_cluster, on_done=interrupt)
+    assert seen == [("quick", "ok")] and (tmp_path / "quick" / "done.txt").read_text() == "kept"
+    assert not (tmp_path / "slow").exists()  # nothing of the cancelled task came back
+    # its CPU is free again long before its 60 s sleep: the task was cancelled, not left running
+    ray = ray_cluster.ray
+    for _ in range(150):
+        if ray.available_resources().get("CPU", 0) >= 2:
+            break
+        time.sleep(0.2)
+    assert ray.available_resources().get("CPU", 0) == 2
+
+
+def test_ray_eval_episodes_equal_the_in_process_ones(ray_cluster, tiny_model):
+    from twinnav.experiments.eval_layer import layer_episodes
+    from twinnav.experiments.evaluate import run_episodes
+    from twinnav.experiments.missions import load_pretrained
+
+    pre = load_pretrained(str(tiny_model))
+    here = run_episodes(pre.agent.act, ["test-static", "test-close"], 2, 3, pre.nav)
+    ray = layer_episodes(ray_cluster, str(tiny_model), ["test-static", "test-close"], 2, 3)
+    rows = lambda eps: [(e.scenario, e.seed, e.outcome, e.steps) for e in eps]  # noqa: E731
+    assert rows(ray) == rows(here)
+
+
 def test_ray_bad_input_fails_once(ray_cluster):
     outs = run_tasks([Task("bad", PROBE, {"fail": "bad reality 'y'"})], ray_cluster)
     assert outs[0].status == "error" and outs[0].attempts == 1
@@ -185,3 +232,34 @@ def test_an_interrupt_cancels_what_runs_and_keeps_what_finished(tmp_path):
         run_tasks(tasks, backend, on_done=interrupt)
     assert seen == [("quick", "ok")] and (tmp_path / "quick" / "done.txt").read_text() == "kept"
     assert backend.pool is None  # its processes were stopped, the slow task with them
+
+
+def test_a_training_run_killed_mid_run_is_retried_once_and_resumes_from_its_checkpoint(tmp_path):
+    from twinnav.experiments.sweep import run_sweep
+
+    (tmp_path / "s.yaml").write_text(LONGER)
+    run = tmp_path / "out" / "runs" / "base" / "seed0"
+    backend, killed = PoolBackend(1), []
+
+    def kill_once_checkpointed():  # SIGKILL the worker once its first checkpoint is on disk
+        for _ in range(30000):
+            if (run / "train" / "latest").exists() and backend.pool is not None:
+                for p in list(backend.pool._processes.values()):
+                    os.kill(p.pid, 9)
+                    killed.append(p.pid)
+                return
+            time.sleep(0.005)
+
+    killer = threading.Thread(target=kill_once_checkpointed, daemon=True)
+    killer.start()
+    summary = run_sweep(tmp_path / "s.yaml", tmp_path / "out", backend, max_retries=1,
+                        log=lambda m: None)  # fmt: skip
+    killer.join(timeout=5)
+    assert killed and summary["runs"][0]["status"] == "ok"
+    rec = json.loads((run / "run.json").read_text())
+    assert rec["attempts"] == 2 and rec["resumed"] is True
+    assert "worker process died" in rec["retries"][0]
+    with open(run / "train" / "metrics.csv") as f:
+        episodes = [int(row["episode"]) for row in csv.DictReader(f)]
+    assert sorted(episodes) == episodes and len(set(episodes)) == len(episodes) == 10
+    assert rec["train"]["episodes"] == 10
