@@ -1,6 +1,4 @@
-"""The live twin dashboard: a small Starlette app served by uvicorn on a background thread.
-
-::
+"""The live twin dashboard: a small Starlette app served by uvicorn on a background thread::
 
     dash = Dashboard(runtime)            # 127.0.0.1, a free port, a random control token
     url = dash.start()                   # hooks in, prints and returns http://...:PORT/?token=...

@@ -159,15 +159,7 @@ def run(
                     times[method].append(took)
                     counts[method].append(res.updates)
                     validated[method].append(res.success)
-                    row[method] = {
-                        "seconds": round(took, 2),
-                        "validated": res.success,
-                        "episodes": res.episodes,
-                        "updates": res.updates,
-                        "human_steps": res.human_steps,
-                        "course_changes": [c["stage"] for c in res.course_changes],
-                        "wall_capped": res.wall_capped,
-                    }
+                    row[method] = _record(res, took)
                     if method == "hitl":
                         human_steps.append(res.human_steps)
                         if res.imitation_gap_after is not None:
@@ -233,6 +225,19 @@ def run(
             f"{out['imitation_gap_after_median']:.2f} after retraining (0 = a pure copy)"
         )
     return out
+
+
+def _record(res, took: float) -> dict:
+    """One retraining of the bench as its JSON row."""
+    return {
+        "seconds": round(took, 2),
+        "validated": res.success,
+        "episodes": res.episodes,
+        "updates": res.updates,
+        "human_steps": res.human_steps,
+        "course_changes": [c["stage"] for c in res.course_changes],
+        "wall_capped": res.wall_capped,
+    }
 
 
 def _s(x):
