@@ -23,7 +23,16 @@ from cyclonedds.idl import IdlStruct
 from cyclonedds.idl import types as t
 
 from twinnav.robots.ros2 import messages as ros
-from twinnav.robots.ros2.messages import Header, Point, Pose, Quaternion, Vector3
+from twinnav.robots.ros2.messages import Header, Point, Pose, Vector3
+from twinnav.robots.ros2.stack_messages import (
+    MapMetaData,
+    OccupancyGrid,
+    PoseStamped,
+    String,
+    TFMessage,
+    Transform,
+    TransformStamped,
+)
 
 # --------------------------------------------------------------------------------------------
 # Structs
@@ -35,13 +44,6 @@ class Duration(IdlStruct, typename="builtin_interfaces::msg::dds_::Duration_"):
 
     sec: t.int32 = 0  # [s]
     nanosec: t.uint32 = 0  # [ns] in [0, 1e9)
-
-
-@dataclass
-class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
-    """``std_msgs/String``."""
-
-    data: str = ""
 
 
 @dataclass
@@ -59,38 +61,6 @@ class ColorRGBA(IdlStruct, typename="std_msgs::msg::dds_::ColorRGBA_"):
     g: t.float32 = 0.0
     b: t.float32 = 0.0
     a: t.float32 = 0.0
-
-
-@dataclass
-class PoseStamped(IdlStruct, typename="geometry_msgs::msg::dds_::PoseStamped_"):
-    """``geometry_msgs/PoseStamped``: a pose [m] in ``header.frame_id``."""
-
-    header: Header = field(default_factory=Header)
-    pose: Pose = field(default_factory=Pose)
-
-
-@dataclass
-class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
-    """``geometry_msgs/Transform``: translation [m] and rotation of a child frame in its parent."""
-
-    translation: Vector3 = field(default_factory=Vector3)
-    rotation: Quaternion = field(default_factory=Quaternion)
-
-
-@dataclass
-class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
-    """``geometry_msgs/TransformStamped``: ``child_frame_id``'s pose in ``header.frame_id``."""
-
-    header: Header = field(default_factory=Header)
-    child_frame_id: str = ""
-    transform: Transform = field(default_factory=Transform)
-
-
-@dataclass
-class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
-    """``tf2_msgs/TFMessage``: what ``/tf`` carries."""
-
-    transforms: t.sequence[TransformStamped] = field(default_factory=list)
 
 
 @dataclass
@@ -170,26 +140,6 @@ class MarkerArray(IdlStruct, typename="visualization_msgs::msg::dds_::MarkerArra
     """``visualization_msgs/MarkerArray``: markers applied in order (a DELETEALL first clears)."""
 
     markers: t.sequence[Marker] = field(default_factory=list)
-
-
-@dataclass
-class MapMetaData(IdlStruct, typename="nav_msgs::msg::dds_::MapMetaData_"):
-    """``nav_msgs/MapMetaData``: a grid's cell size [m], size [cells] and lower-left cell's pose."""
-
-    map_load_time: ros.Time = field(default_factory=ros.Time)
-    resolution: t.float32 = 0.0  # [m/cell]
-    width: t.uint32 = 0  # [cells] along x
-    height: t.uint32 = 0  # [cells] along y
-    origin: Pose = field(default_factory=Pose)  # cell (0, 0)'s corner in header.frame_id
-
-
-@dataclass
-class OccupancyGrid(IdlStruct, typename="nav_msgs::msg::dds_::OccupancyGrid_"):
-    """``nav_msgs/OccupancyGrid``: row-major cells from ``info.origin``, 0..100 or -1 unknown."""
-
-    header: Header = field(default_factory=Header)
-    info: MapMetaData = field(default_factory=MapMetaData)
-    data: t.sequence[t.int8] = field(default_factory=list)
 
 
 @dataclass
