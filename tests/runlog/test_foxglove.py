@@ -268,8 +268,9 @@ def readable(path: Path) -> int:
 def test_a_twin_stopped_by_sigterm_leaves_a_log_with_a_summary(tmp_path):
     """A real ``twinnav twin --log`` process, sent SIGTERM once its log holds messages."""
     path = tmp_path / "twin.mcap"
-    command = [sys.executable, "-m", "twinnav.cli", "twin", "--scenario", "test-close",
-               "--method", "td3", "--log", str(path)]  # fmt: skip
+    # td3dt on test-dense halts and retrains: a mission long enough that the stop lands in it
+    command = [sys.executable, "-m", "twinnav.cli", "twin", "--scenario", "test-dense",
+               "--method", "td3dt", "--log", str(path)]  # fmt: skip
     child = subprocess.Popen(command, env=child_env(), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
