@@ -146,7 +146,7 @@ class LiveTwin:
 
     def close(self) -> None:
         """End the mission soon: no more steps, retraining budget gone; then the server."""
-        s = self.runtime.s
+        s = self.runtime.settings
         s.max_steps = 0
         s.retrain.max_seconds = 0.0
         s.retrain.max_episodes = 0
