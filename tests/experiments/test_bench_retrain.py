@@ -26,3 +26,22 @@ def test_a_captured_halt_retrains_both_ways_from_the_same_state(tiny_model):
         assert torch.equal(v, before[k]), k
     assert len(halt["state"][2]) == replay_size
     np.testing.assert_array_equal(halt["snapshot"]["poses"], pose)
+
+
+def test_the_bench_on_two_worker_processes_gives_the_in_process_rows(tiny_model):
+    """Each halt is one execution-layer task; the retrainings count updates, not seconds, so the
+    same seeds give the same rows in worker processes as here."""
+    from twinnav.experiments.bench_retrain import run
+    from twinnav.experiments.execution import PoolBackend
+
+    settings = RetrainSettings(max_episodes=4, max_updates=40, worlds=2, episode_steps=20)
+    kw = dict(seeds=2, scenarios=("test-close",), model=tiny_model, repeats=1, log=lambda m: None)
+    here = run(settings=settings, **kw)
+    assert here["retrainings"] == 2  # both seeds halted and retrained both ways: it ran
+
+    def strip(out):
+        return [(r["scenario"], r["seed"], {m: r[m]["updates"] for m in ("td3dt", "hitl")})
+                for r in out["pairs"]]  # fmt: skip
+
+    apart = run(settings=settings, backend=PoolBackend(2), **kw)
+    assert strip(apart) == strip(here)

@@ -321,6 +321,7 @@ def add_bench(sub) -> None:
     s.add_argument("--repeats", type=v.seeds, help="retrain: retrainings per halt (3; --quick 1)")
     s.add_argument("--no-course", action="store_true",
                    help="retrain: never change course on a stall (the comparison)")  # fmt: skip
+    _execution_arguments(s, "retrain: halts on this many local processes (default: 1, here)")
     s.set_defaults(run="twinnav.cli.learning:bench")
 
 

@@ -29,11 +29,19 @@ Scenarios: ``test-close`` (the paper's scene b) and the harder ``test-u-trap``, 
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import torch
 
 from twinnav.envs.core import NavCore
+from twinnav.experiments.execution import (
+    Task,
+    make_backend,
+    raise_failures,
+    run_tasks,
+    worker_cache,
+)
 from twinnav.experiments.missions import MissionHooks, load_pretrained, run_mission
 from twinnav.human.operators import make_operator
 from twinnav.io import write_json
@@ -112,6 +120,44 @@ def _warm_up(halt: dict) -> None:
     agent.update(sampler.sample(agent.config.batch_size, np.random.default_rng(0)))
 
 
+def halt_task(inputs: dict, workdir=None) -> dict:
+    """One scenario and seed of the bench as an execution-layer task (pool or Ray): capture its
+    halt and retrain it ``repeats`` times each way; JSON-able rows (see :func:`run`)."""
+    pre = worker_cache(
+        ("pretrained", inputs.get("model")), lambda: load_pretrained(inputs.get("model"))
+    )
+    settings = RetrainSettings(**inputs.get("settings", {}))
+    if inputs.get("no_course"):
+        settings.course = CourseSettings(enabled=False)
+    return _halt_rows(
+        inputs["scenario"], inputs["seed"], inputs["reality"], pre, inputs["repeats"], settings
+    )
+
+
+def _halt_rows(sc, seed: int, reality: str, pre, repeats: int, settings) -> dict:
+    """Capture one halt and retrain it both ways: {"status", "rows", "gaps"}."""
+    torch.set_num_threads(1)  # as in a mission: the control loop shares the machine
+    halt = capture_halt(sc, pre, seed, reality)
+    if halt is None:
+        return {"status": "no halt", "rows": [], "gaps": []}
+    limit = halt["nav"].collision_distance
+    if collision_threshold(halt["clearance_m"], limit, SafetySettings().escape_band) is None:
+        # nothing to learn from there (each episode would collide at once): counted apart
+        return {"status": "inside", "rows": [], "gaps": []}
+    _warm_up(halt)
+    rows, gaps = [], []
+    for rep in range(repeats):
+        row = {"scenario": sc, "seed": seed, "halt_time_s": round(halt["time_s"], 2)}
+        row["repeat"] = rep
+        for method in ("td3dt", "hitl"):
+            res = retrain_from(halt, method, rep, settings)
+            row[method] = _record(res, res.seconds)  # a budget out took as long as it lasted
+            if method == "hitl" and res.imitation_gap_after is not None:
+                gaps.append((res.imitation_gap_before, res.imitation_gap_after))
+        rows.append(row)
+    return {"status": "ok", "rows": rows, "gaps": gaps}
+
+
 def run(
     seeds: int = 3,
     scenarios=SCENARIOS,
@@ -120,60 +166,58 @@ def run(
     log=print,
     repeats: int = 3,
     settings=None,
+    backend=None,
 ):
-    torch.set_num_threads(1)  # as in a mission: the control loop shares the machine
+    """The bench; with an execution-layer ``backend`` (pool or Ray) each halt is one task
+    (the retraining ``settings`` travel as their plain fields), else all run here in turn."""
     settings = settings or RetrainSettings()
-    safety = SafetySettings()
-    pre = load_pretrained(model)
-    warm = False
-    times = {"td3dt": [], "hitl": []}
-    counts = {"td3dt": [], "hitl": []}  # updates to resume (a budget out: its updates so far)
-    validated = {"td3dt": [], "hitl": []}
-    pairs = []
-    human_steps = []
-    gaps = []  # (before, after) mean |pi(s) - a_human| on the demonstrated states
-    no_halt = []
-    inside = []
-    for sc in scenarios:
-        for seed in range(seeds):
-            halt = capture_halt(sc, pre, seed, reality)
-            if halt is None:
-                no_halt.append(f"{sc}/{seed}")
-                log(f"{sc:12s} seed {seed}: no halt that needed learning")
-                continue
-            row = {"scenario": sc, "seed": seed, "halt_time_s": round(halt["time_s"], 2)}
-            limit = halt["nav"].collision_distance
-            if collision_threshold(halt["clearance_m"], limit, safety.escape_band) is None:
-                # nothing to learn from there (each episode would collide at once): counted apart
-                inside.append(f"{sc}/{seed}")
-                log(f"{sc:12s} seed {seed}: halt with the twin's robot inside an obstacle")
-                continue
-            if not warm:
-                _warm_up(halt)
-                warm = True
-            for rep in range(repeats):
-                row = dict(row, repeat=rep)
-                for method in ("td3dt", "hitl"):
-                    res = retrain_from(halt, method, rep, settings)
-                    took = res.seconds  # one that runs out took as long as its budget lasted
-                    times[method].append(took)
-                    counts[method].append(res.updates)
-                    validated[method].append(res.success)
-                    row[method] = _record(res, took)
-                    if method == "hitl":
-                        human_steps.append(res.human_steps)
-                        if res.imitation_gap_after is not None:
-                            gaps.append((res.imitation_gap_before, res.imitation_gap_after))
-                pairs.append(row)
-                log(
-                    f"{sc:12s} seed {seed} halt at {halt['time_s']:5.1f} s, repeat {rep}: "
-                    + " | ".join(
-                        f"{m} {row[m]['seconds']:5.1f} s "
-                        f"{'validated' if row[m]['validated'] else 'budget out'} "
-                        f"({row[m]['updates']} updates)"
-                        for m in ("td3dt", "hitl")
-                    )
-                )
+    keys = [(sc, seed) for sc in scenarios for seed in range(seeds)]
+    if backend is None:
+        pre = load_pretrained(model)
+        done = [_halt_rows(sc, seed, reality, pre, repeats, settings) for sc, seed in keys]
+    else:
+        tasks = [
+            Task(
+                f"{sc}/{seed}",
+                "twinnav.experiments.bench_retrain:halt_task",
+                {
+                    "scenario": sc,
+                    "seed": seed,
+                    "reality": reality,
+                    "repeats": repeats,
+                    "model": str(model) if model else None,
+                    "no_course": not settings.course.enabled,
+                    "settings": _scalars(settings),
+                },
+            )  # fmt: skip
+            for sc, seed in keys
+        ]
+        outcomes = run_tasks(tasks, backend, log=log)
+        raise_failures(outcomes)
+        done = [o.result for o in outcomes]
+    pairs = [row for d in done for row in d["rows"]]
+    gaps = [tuple(g) for d in done for g in d["gaps"]]
+    no_halt = [
+        f"{sc}/{seed}" for (sc, seed), d in zip(keys, done, strict=True) if d["status"] == "no halt"
+    ]
+    inside = [
+        f"{sc}/{seed}" for (sc, seed), d in zip(keys, done, strict=True) if d["status"] == "inside"
+    ]
+    for row in pairs:
+        log(
+            f"{row['scenario']:12s} seed {row['seed']} halt at {row['halt_time_s']:5.1f} s, "
+            f"repeat {row['repeat']}: "
+            + " | ".join(
+                f"{m} {row[m]['seconds']:5.1f} s "
+                f"{'validated' if row[m]['validated'] else 'budget out'} "
+                f"({row[m]['updates']} updates)"
+                for m in ("td3dt", "hitl")
+            )
+        )
+    times = {m: [r[m]["seconds"] for r in pairs] for m in ("td3dt", "hitl")}
+    counts = {m: [r[m]["updates"] for r in pairs] for m in ("td3dt", "hitl")}
+    validated = {m: [r[m]["validated"] for r in pairs] for m in ("td3dt", "hitl")}
+    human_steps = [r["hitl"]["human_steps"] for r in pairs]
     med = {m: float(np.median(v)) if v else None for m, v in times.items()}
     p90 = {m: float(np.percentile(v, 90)) if v else None for m, v in times.items()}
     med_u = {m: float(np.median(v)) if v else None for m, v in counts.items()}
@@ -227,6 +271,15 @@ def run(
     return out
 
 
+def _scalars(settings) -> dict:
+    """The plain (JSON-able) fields of retraining settings, to rebuild them in a task."""
+    return {
+        f.name: getattr(settings, f.name)
+        for f in dataclasses.fields(settings)
+        if isinstance(getattr(settings, f.name), bool | int | float | str)
+    }
+
+
 def _record(res, took: float) -> dict:
     """One retraining of the bench as its JSON row."""
     return {
@@ -259,7 +312,9 @@ def main(args) -> int:
         settings.course = CourseSettings(enabled=False)
     seeds = getattr(args, "seeds", None) or (1 if args.quick else 3)
     repeats = getattr(args, "repeats", None) or (1 if args.quick else 3)
-    out = run(seeds=seeds, repeats=repeats, scenarios=scenarios, settings=settings)
+    workers, ray = getattr(args, "workers", None), getattr(args, "ray", None)
+    backend = make_backend(workers, ray) if (workers and workers > 1) or ray else None
+    out = run(seeds=seeds, repeats=repeats, scenarios=scenarios, settings=settings, backend=backend)
     if args.json:
         write_json(args.json, out)
     return 0
