@@ -20,7 +20,6 @@ from twinnav.experiments.physical import open_robot  # noqa: E402
 from twinnav.robots.ros2.config import (  # noqa: E402
     Ros2Config,
     domain_id_for_process,
-    write_dds_config,
 )
 from twinnav.sim.scenario import load_scenario  # noqa: E402
 
@@ -37,19 +36,6 @@ max_steps: 15
 
 
 @pytest.fixture(scope="module")
-def loopback_dds(tmp_path_factory):
-    """A loopback-only Cyclone config in CYCLONEDDS_URI while this module runs."""
-    uri = write_dds_config(tmp_path_factory.mktemp("dds") / "cyclonedds.xml")
-    previous = os.environ.get("CYCLONEDDS_URI")
-    os.environ["CYCLONEDDS_URI"] = uri
-    yield uri
-    if previous is None:
-        os.environ.pop("CYCLONEDDS_URI", None)
-    else:
-        os.environ["CYCLONEDDS_URI"] = previous
-
-
-@pytest.fixture(scope="module")
 def room(tmp_path_factory):
     path = tmp_path_factory.mktemp("room") / "room.yaml"
     path.write_text(ROOM)
@@ -57,12 +43,12 @@ def room(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def robot_sim(loopback_dds, room):
+def robot_sim(dds_uri, room):
     """``twinnav robot-sim`` on the room, in its own process; yields its start record."""
     argv = ["--scenario", str(room), "--reality", "ideal", "--domain-id", str(DOMAIN)]
     argv += ["--namespace", NAMESPACE, "--json"]
     code = f"import sys; from twinnav.robots.robot_sim import main; sys.exit(main({argv!r}))"
-    env = dict(os.environ, CYCLONEDDS_URI=loopback_dds)
+    env = dict(os.environ, CYCLONEDDS_URI=dds_uri)
     proc = subprocess.Popen(
         [sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True
     )
@@ -102,7 +88,7 @@ def test_eval_drives_a_robot_sim_over_ros2(tiny_model, room, robot_sim, tmp_path
     assert robot_sim["start_pose"][:2] == [1.5, 3.0]  # the arena frame the twin assumed
 
 
-def test_no_robot_on_the_namespace_is_one_clear_error_after_the_timeout(loopback_dds, room):
+def test_no_robot_on_the_namespace_is_one_clear_error_after_the_timeout(dds_uri, room):
     config = Ros2Config(namespace="/t_eval_nobody", domain_id=DOMAIN)
     with pytest.raises(UserError) as e:
         with open_robot(

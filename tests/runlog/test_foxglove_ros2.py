@@ -27,7 +27,6 @@ from twinnav.robots.frames import ArenaFrame  # noqa: E402
 from twinnav.robots.ros2.config import (  # noqa: E402
     Ros2Config,
     domain_id_for_process,
-    write_dds_config,
 )
 from twinnav.robots.ros2.link import Ros2Robot  # noqa: E402
 from twinnav.sim.scenario import load_scenario  # noqa: E402
@@ -46,18 +45,6 @@ class Still:
 
     def act(self, obs):
         return np.broadcast_to(self.action, np.asarray(obs).shape[:-1] + (2,)).copy()
-
-
-@pytest.fixture(scope="module")
-def dds_uri(tmp_path_factory):
-    uri = write_dds_config(tmp_path_factory.mktemp("dds") / "cyclonedds.xml")
-    previous = os.environ.get("CYCLONEDDS_URI")
-    os.environ["CYCLONEDDS_URI"] = uri
-    yield uri
-    if previous is None:
-        os.environ.pop("CYCLONEDDS_URI", None)
-    else:
-        os.environ["CYCLONEDDS_URI"] = previous
 
 
 def start_robot_sim(dds_uri: str) -> tuple[subprocess.Popen, dict]:

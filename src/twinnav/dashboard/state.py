@@ -82,7 +82,7 @@ class History:
         self.poses.add(o.stamp, (o.x, o.y, o.yaw))
         if not self.trail or math.dist(self.trail[-1], (o.x, o.y)) >= self.spacing:
             self.trail.append((float(o.x), float(o.y)))
-        self.min_clearance = min(self.min_clearance, _clearance(runtime))
+        self.min_clearance = min(self.min_clearance, runtime.clearance)
 
     def on_transition(self, t: Transition) -> None:
         """Mode listener: note when a retraining starts."""
@@ -240,15 +240,6 @@ def _human_block(runtime, human, teleop) -> dict | None:
         "steps": int(steps),
         "can_hand_back": bool(teleop is not None and teleop.can_hand_back),
     }
-
-
-def _clearance(runtime) -> float:
-    if runtime.settings.method != "td3":
-        return runtime.twin.clearance
-    scan = runtime.last_scan
-    r = np.asarray(scan.ranges, dtype=np.float64) if scan is not None else np.empty(0)
-    r = r[np.isfinite(r)]
-    return float(r.min()) if r.size else math.inf
 
 
 def _scan_points(scan, odom, history, arena) -> list[list[float]]:

@@ -13,8 +13,6 @@ import math
 import sys
 import time
 
-import numpy as np
-
 __all__ = ["StatusLine", "with_status"]
 
 
@@ -52,7 +50,7 @@ class StatusLine:
         else:
             goal = math.nan
         return (
-            f"t {rt.clock:6.1f} s | {str(rt.modes.mode):10s} | clearance {_m(_clearance(rt))} "
+            f"t {rt.clock:6.1f} s | {str(rt.modes.mode):10s} | clearance {_m(rt.clearance)} "
             f"| goal {_m(goal)} | v {rt.command[0]:+.2f} m/s"
         )
 
@@ -70,15 +68,6 @@ class StatusLine:
         if st.get("budget_used") is not None:
             parts.append(f"{100 * st['budget_used']:.0f} % of the budget")
         self._write(" | ".join(parts))
-
-
-def _clearance(rt) -> float:
-    if rt.settings.method != "td3":
-        return rt.twin.clearance
-    scan = rt.last_scan
-    r = np.asarray(scan.ranges, dtype=np.float64) if scan is not None else np.empty(0)
-    r = r[np.isfinite(r)]
-    return float(r.min()) if r.size else math.inf
 
 
 def with_status(on_cycle, status: StatusLine | None):

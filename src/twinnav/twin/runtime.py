@@ -188,6 +188,17 @@ class TwinRuntime:
         return self.navigator.map if self.navigator is not None else None
 
     @property
+    def clearance(self) -> float:
+        """[m] the robot's clearance as the twin sees it: the mirrored world's, or for td3 (no
+        twin) the nearest finite return of the last scan (inf without one)."""
+        if self.settings.method != "td3":
+            return float(self.twin.clearance)
+        scan = self.last_scan
+        r = np.asarray(scan.ranges, dtype=np.float64) if scan is not None else np.empty(0)
+        r = r[np.isfinite(r)]
+        return float(r.min()) if r.size else math.inf
+
+    @property
     def link(self) -> Link:
         """The robot's data as the last cycle saw it: ok, waiting, stale or lost."""
         return self.watch.link
