@@ -86,7 +86,11 @@ def test_eval_suite_runs_in_process_with_per_family_figures(tiny_model, tmp_path
     assert report["method"] == "td3dt+astar" and report["episodes"] == 1
     assert list(report["per_family"]) == ["u-trap"]
     assert report["missions"][0]["scenario"] == "suite-u-trap-0-000"
-    assert "u-trap" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "u-trap" in captured.out
+    # the status line names the world, not the Scenario object's repr
+    assert "Scenario(" not in captured.err
+    assert "suite-u-trap-0-000:0" in captured.err
 
 
 def test_eval_unknown_suite_is_one_line(tiny_model, capsys):

@@ -37,7 +37,7 @@ from twinnav.io import write_json
 from twinnav.outputs import check_output_file
 from twinnav.robots.reality import load_profile
 from twinnav.robots.robot_sim import ros2_setup
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import Scenario, load_scenario, scenario_name
 from twinnav.twin.modes import Mode
 from twinnav.twin.navigation import method_name
 from twinnav.twin.retrain import RetrainSettings
@@ -200,7 +200,8 @@ def _eval_missions(args, pre, scenarios, ros2_config) -> list:
                     world = sc if isinstance(sc, Scenario) else load_scenario(sc)
                     hooks.on_cycle = MissionRecorder(world, runlog=runlog).on_cycle
                     runlog.event({"mission": world.name, "method": args.method, "seed": seed}, 0.0)
-                status = None if getattr(args, "quiet", False) else StatusLine(label=f"{sc}:{seed}")
+                label = f"{scenario_name(sc)}:{seed}"
+                status = None if getattr(args, "quiet", False) else StatusLine(label=label)
                 hooks.on_cycle = with_status(hooks.on_cycle, status)
                 hooks.on_retrain = status.on_retrain if status else None
                 human = make_operator(args.method, getattr(args, "operator", "scripted"), sc, seed)

@@ -24,7 +24,7 @@ from twinnav.experiments.execution import (
 )
 from twinnav.experiments.missions import MissionReport, load_pretrained, run_mission
 from twinnav.human.operators import make_operator
-from twinnav.sim.scenario import Scenario
+from twinnav.sim.scenario import scenario_name
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
 
@@ -51,7 +51,7 @@ def backend_for(args):
 
 
 def _name(sc) -> str:
-    return sc.name if isinstance(sc, Scenario) else str(sc)
+    return scenario_name(sc)
 
 
 def _pretrained(model):

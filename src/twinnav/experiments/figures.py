@@ -17,7 +17,7 @@ import numpy as np
 from twinnav.experiments.missions import DEFAULT_MODEL
 from twinnav.io import atomic_write
 from twinnav.sim.render import MARKERS, METHOD_COLOURS, Frame, draw, save_png
-from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario
+from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario, scenario_name
 
 __all__ = ["hex_colour", "paper_figures", "trajectory_frame"]
 
@@ -45,7 +45,7 @@ def paper_figures(out: Path, missions: list[dict], scenarios, model, methods, la
     _training(plt, out, missions, model, labels)
     figs["Training rewards"] = "training.png"
     for sc in scenarios:
-        sc_name = sc.name if isinstance(sc, Scenario) else sc
+        sc_name = scenario_name(sc)
         name = f"trajectories-{sc_name}.png"
         save_png(draw(trajectory_frame(sc, missions, methods, labels), TRAJECTORY_SCALE),
                  out / name)  # fmt: skip

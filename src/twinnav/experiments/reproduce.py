@@ -42,7 +42,7 @@ from twinnav.human.operators import make_operator
 from twinnav.io import write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import Scenario, load_scenario, scenario_name
 from twinnav.twin.navigation import split_method
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
@@ -116,7 +116,7 @@ def run(
     model = str(model) if model else None
     tasks = [
         Task(
-            f"{sc.name if isinstance(sc, Scenario) else sc}/{m}/{s}",
+            f"{scenario_name(sc)}/{m}/{s}",
             "twinnav.experiments.reproduce:mission_task",
             {
                 "scenario": sc,
@@ -152,7 +152,7 @@ def run(
         "quick": quick,
         "seeds": seeds,
         "reality": reality,
-        "scenarios": [sc.name if isinstance(sc, Scenario) else sc for sc in scenarios],
+        "scenarios": [scenario_name(sc) for sc in scenarios],
         "suite": suite,
         "wall_s": time.perf_counter() - t0,
         "methods": {},

@@ -370,6 +370,11 @@ def _area(ob: Circle | Box) -> float:
 # Loading
 
 
+def scenario_name(sc: Scenario | str | Path) -> str:
+    """The name a report gives ``sc``: a Scenario's name, else the name or path as given."""
+    return sc.name if isinstance(sc, Scenario) else str(sc)
+
+
 def builtin_names() -> list[str]:
     """Names of the scenarios shipped with twinnav."""
     folder = resources.files("twinnav") / "scenarios"
