@@ -20,6 +20,8 @@ gives the measurement behind each change:
 
 from __future__ import annotations
 
+import dataclasses
+
 from twinnav.agent.config import TD3Config
 from twinnav.agent.train import TrainSettings
 
@@ -36,6 +38,23 @@ SHIPPED_SETTINGS = TrainSettings(
     target_success=0.9,
     nav={"progress_reward": 2.0, "time_penalty": 0.25, "smoothness_penalty": 0.1},
 )
+
+
+# The physical Husky's drive train (docs/REALITY.md, the ``default`` profile): Clearpath's A200
+# control.yaml ramps (1 m/s^2, 1 rad/s^2), a 0.1 s wheel lag and 0.05 s of command latency. The
+# paper's robot follows every command at once; a policy trained so flips its turn rate each step
+# and, on the real robot's ramps, swings into walls in a corridor.
+HUSKY_DRIVE = {
+    "actuator_tau": 0.1,
+    "max_linear_accel": 1.0,
+    "max_angular_accel": 1.0,
+    "command_latency": 0.05,
+}
+
+# ``--recipe husky``: the shipped recipe on the Husky's drive train.
+HUSKY_SETTINGS = dataclasses.replace(SHIPPED_SETTINGS, nav={**SHIPPED_SETTINGS.nav, **HUSKY_DRIVE})
+
+RECIPES = ("paper", "shipped", "husky")
 
 
 def shipped_td3_config() -> TD3Config:

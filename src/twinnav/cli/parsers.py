@@ -129,8 +129,9 @@ def add_train(sub) -> None:
     s.add_argument("--eval-every", type=v.eval_every, default=100, help="episodes between evals")
     s.add_argument("--utd", type=v.utd, default=None, help="gradient updates per env step")
     s.add_argument(
-        "--recipe", choices=["paper", "shipped"], default="paper",
-        help="paper: Table I as is; shipped: the recipe of the shipped model (docs/TRAINING.md)",
+        "--recipe", choices=["paper", "shipped", "husky"], default="paper",
+        help="paper: Table I as is; shipped: the recipe of the shipped model; husky: shipped on "
+        "the Husky's drive train (lag, ramps, latency; docs/TRAINING.md)",
     )  # fmt: skip
     s.set_defaults(run="twinnav.cli.learning:train")
 

@@ -32,12 +32,34 @@ class NavConfig:
     time_penalty: float = 0.0  # optional cost of every step that neither collides nor arrives
     smoothness_penalty: float = 0.0  # optional cost k * |a_t - a_(t-1)|^2 (action units)
     max_steps: int | None = None  # episode limit; None: the scenario's max_steps (500)
+    # The drive train (docs/REALITY.md: what the physical Husky's wheels do with a command). The
+    # paper's robot, the default, follows each command at once. With these set, the wheels
+    # track the command through a first-order lag (``actuator_tau`` [s]) and acceleration ramps
+    # ([m/s^2], [rad/s^2]; None: no ramp), ``command_latency`` [s] (< dt) after it was sent.
+    actuator_tau: float = 0.0
+    max_linear_accel: float | None = None
+    max_angular_accel: float | None = None
+    command_latency: float = 0.0
 
     def __post_init__(self):
         if not (self.v_min < 0 < self.v_max and self.omega_max > 0 and self.dt > 0):
             raise ValueError("NavConfig needs v_min < 0 < v_max, omega_max > 0 and dt > 0")
         if self.lidar_beams < 1 or self.lidar_range <= 0 or not 0 < self.lidar_fov <= 2 * math.pi:
             raise ValueError("NavConfig: lidar needs beams >= 1, range > 0, 0 < fov <= 2 pi")
+        ramps = (self.max_linear_accel, self.max_angular_accel)
+        if not (math.isfinite(self.actuator_tau) and self.actuator_tau >= 0
+                and all(r is None or (math.isfinite(r) and r > 0) for r in ramps)
+                and 0 <= self.command_latency < self.dt):  # fmt: skip
+            raise ValueError(
+                "NavConfig: actuator_tau >= 0, accelerations > 0 (or null: no ramp) and "
+                "0 <= command_latency < dt"
+            )
+
+    @property
+    def has_drive_train(self) -> bool:
+        """Whether the wheels lag the command (else the paper's robot: they follow at once)."""
+        return bool(self.actuator_tau > 0 or self.max_linear_accel is not None
+                    or self.max_angular_accel is not None or self.command_latency > 0)  # fmt: skip
 
     @property
     def obs_dim(self) -> int:

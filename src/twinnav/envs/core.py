@@ -60,6 +60,9 @@ class NavCore:
         prm[kernels.P_SPEED] = cfg.speed_reward
         prm[kernels.P_TIME] = cfg.time_penalty
         prm[kernels.P_SMOOTH] = cfg.smoothness_penalty
+        prm[kernels.P_TAU], prm[kernels.P_LAT] = cfg.actuator_tau, cfg.command_latency
+        prm[kernels.P_ALIN] = cfg.max_linear_accel or 0.0  # 0: no ramp
+        prm[kernels.P_AANG] = cfg.max_angular_accel or 0.0
         self.params = prm
         self.reward = np.zeros(n)
         self.terminated = np.zeros(n, bool)
@@ -67,6 +70,9 @@ class NavCore:
         self.collided = np.zeros(n, bool)
         self.reached = np.zeros(n, bool)
         self.twist = np.zeros((n, 2))  # [m/s, rad/s] the command applied in the last step
+        # [m/s, rad/s] the wheels' speeds at the end of the last step: the command itself for the
+        # paper's robot, lagging it with a drive train (NavConfig.actuator_*)
+        self.wheels = np.zeros((n, 2))
         self._actions = np.zeros((n, 2))
         # numba threads over the worlds: off by default, because on a shared 2-core machine the
         # fork-join lost to the serial loop at every N measured (docs/PERFORMANCE.md).
@@ -88,6 +94,7 @@ class NavCore:
         self.poses[i] = layout.robot
         self.goals[i] = layout.goal
         self.prev_action[i] = self.stand_still
+        self.wheels[i] = 0.0
         self.steps[i] = 0
         self.refresh(i)
 
@@ -119,7 +126,7 @@ class NavCore:
             w.n_wp, w.target, w.direction, w.bounds, w.vel, w.rng_state, self.steps,
             self.max_steps, self.scans, self.obs, self.goal_distance, self.heading_error,
             self.clearance, self.reward, self.terminated, self.truncated, self.collided,
-            self.reached, self.twist,
+            self.reached, self.twist, self.wheels,
         )  # fmt: skip
         return self.obs, self.reward, self.terminated, self.truncated, self.collided, self.reached
 
@@ -133,6 +140,10 @@ class NavCore:
     def set_pose(self, i: int, x: float, y: float, yaw: float) -> None:
         self.poses[i] = (x, y, kernels.wrap_angle(yaw))
 
+    def set_wheels(self, i: int, v: float, omega: float) -> None:
+        """The wheels' present speeds [m/s, rad/s] (the twin: the physical robot's odometry)."""
+        self.wheels[i] = (v, omega)
+
     def set_goal(self, i: int, x: float, y: float) -> None:
         self.goals[i] = (x, y)
 
@@ -142,7 +153,7 @@ class NavCore:
         "arena", "circles", "n_circles", "boxes", "n_boxes", "n_dyn", "dyn_first", "mode",
         "speed", "waypoints", "n_wp", "target", "direction", "bounds", "vel", "rng_state",
     )  # fmt: skip
-    _CORE_FIELDS = ("poses", "goals", "prev_action", "steps", "max_steps")
+    _CORE_FIELDS = ("poses", "goals", "prev_action", "wheels", "steps", "max_steps")
 
     def snapshot(self, i: int = 0) -> dict:
         """A copy of world i's full state (geometry, moving obstacles, robot, goal, step count)."""
@@ -168,5 +179,6 @@ class NavCore:
                 dst[...] = 0
                 dst[tuple(slice(0, s) for s in src.shape)] = src
         for f in self._CORE_FIELDS:
-            getattr(self, f)[i] = snap[f]
+            # a snapshot from before the drive train existed has no wheels: standing still
+            getattr(self, f)[i] = snap[f] if f in snap else 0.0
         self.refresh(i)

@@ -15,7 +15,7 @@ from pathlib import Path
 from twinnav.agent.checkpoint import save_policy
 from twinnav.agent.config import ConfigError, TD3Config
 from twinnav.agent.export import export_onnx
-from twinnav.agent.recipe import SHIPPED_SETTINGS, shipped_td3_config
+from twinnav.agent.recipe import HUSKY_SETTINGS, SHIPPED_SETTINGS, shipped_td3_config
 from twinnav.agent.runfolder import resume_config
 from twinnav.agent.train import Trainer, TrainSettings
 from twinnav.dashboard import Dashboard, WebHuman, pace
@@ -78,9 +78,10 @@ def train(args) -> int:
     load_scenario(args.scenario)  # a bad scenario fails here, with its message
     out = Path(args.out)
     cfg = None
-    if getattr(args, "recipe", "paper") == "shipped":
+    recipe = getattr(args, "recipe", "paper")
+    if recipe in ("shipped", "husky"):
         cfg = shipped_td3_config()
-        base = SHIPPED_SETTINGS
+        base = SHIPPED_SETTINGS if recipe == "shipped" else HUSKY_SETTINGS
     else:
         base = TrainSettings()
     if args.resume:

@@ -216,7 +216,10 @@ def wrap_angle(a):
 # Scalar parameters of the fused step, packed in one float64 array (indices below).
 P_DT, P_VMIN, P_VMAX, P_WMAX, P_COLL, P_GOAL_R, P_R_GOAL, P_R_COLL, P_SHAPE, P_RMAX = range(10)
 P_DSCALE, P_AMIN, P_INC, P_LAYOUT, P_WANDER, P_PROGRESS, P_SPEED, P_TIME, P_SMOOTH = range(10, 19)
-N_PARAMS = 19
+# the drive train (NavConfig.actuator_*): lag [s], ramps [m/s^2, rad/s^2] (0: none), latency [s]
+P_TAU, P_ALIN, P_AANG, P_LAT = range(19, 23)
+N_PARAMS = 23
+ACTUATOR_STEPS = 10  # inner steps of the drive train per control step (0.01 s at dt = 0.1 s)
 
 
 @nb.njit(**_JIT)
@@ -357,15 +360,25 @@ def _step_world(i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_s
                 prev_action, arena, circles, n_circles, boxes, n_boxes, n_dyn, dyn_first, mode,
                 speed, waypoints, n_wp, target, direction, bounds, vel, rng_state, steps,
                 max_steps, scans, obs, goal_distance, heading_error, clearance, reward,
-                terminated, truncated, collided, reached, twist):  # fmt: skip
+                terminated, truncated, collided, reached, twist, wheels):  # fmt: skip
     """One step of world i: moving obstacles, the robot's arc, collision, scan, reward."""
     a0 = min(max(actions[i, 0], -1.0), 1.0)
     a1 = min(max(actions[i, 1], -1.0), 1.0)
-    v = prm[P_VMIN] + (a0 + 1.0) * 0.5 * (prm[P_VMAX] - prm[P_VMIN])
-    om = a1 * prm[P_WMAX]
-    twist[i, 0] = v
-    twist[i, 1] = om
+    v_cmd = prm[P_VMIN] + (a0 + 1.0) * 0.5 * (prm[P_VMAX] - prm[P_VMIN])
+    om_cmd = a1 * prm[P_WMAX]
+    twist[i, 0] = v_cmd
+    twist[i, 1] = om_cmd
     dt = prm[P_DT]
+    if prm[P_TAU] == 0.0 and prm[P_ALIN] == 0.0 and prm[P_AANG] == 0.0 and prm[P_LAT] == 0.0:
+        v = v_cmd  # the paper's robot: the wheels follow the command at once
+        om = om_cmd
+        wheels[i, 0] = v
+        wheels[i, 1] = om
+    else:
+        p0 = min(max(prev_action[i, 0], -1.0), 1.0)
+        v_old = prm[P_VMIN] + (p0 + 1.0) * 0.5 * (prm[P_VMAX] - prm[P_VMIN])
+        om_old = min(max(prev_action[i, 1], -1.0), 1.0) * prm[P_WMAX]
+        v, om = _drive_train(prm, wheels, i, v_old, om_old, v_cmd, om_cmd)
     _move_world(i, dt, circles, n_dyn, dyn_first, mode, speed, waypoints, n_wp, target,
                 direction, bounds, vel, prm[P_WANDER], rng_state)  # fmt: skip
     # The clearance is checked at the middle and at the end of the arc: at v_max * dt = 0.1 m a
@@ -417,6 +430,45 @@ def _step_world(i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_s
     truncated[i] = steps[i] >= max_steps[i] and not (hit or got)
 
 
+@nb.njit(**_JIT)
+def _ramp(current, target, alpha, max_step):
+    """One inner step of a wheel speed: first-order lag (alpha = 1 - exp(-h/tau)), then the
+    ramp (max_step <= 0: none); as ``twinnav.robots.gap.DriveTrain`` does on the physical side."""
+    nxt = target if alpha >= 1.0 else current + alpha * (target - current)
+    if max_step > 0.0:
+        if nxt - current > max_step:
+            return current + max_step
+        if current - nxt > max_step:
+            return current - max_step
+    return nxt
+
+
+@nb.njit(**_JIT)
+def _drive_train(prm, wheels, i, v_old, om_old, v_cmd, om_cmd):
+    """The wheels' mean (v, omega) over one control step: for the first ``P_LAT`` seconds they
+    track the previous command, then the new one, through the lag and the ramps, on
+    ACTUATOR_STEPS inner steps; ``wheels[i]`` holds their speeds at the step's end."""
+    n = ACTUATOR_STEPS
+    h = prm[P_DT] / n
+    tau = prm[P_TAU]
+    alpha = 1.0 if tau <= 0.0 else -math.expm1(-h / tau)
+    dv = prm[P_ALIN] * h
+    dw = prm[P_AANG] * h
+    vw = wheels[i, 0]
+    ww = wheels[i, 1]
+    sv = 0.0
+    sw = 0.0
+    for j in range(n):
+        late = j * h < prm[P_LAT] - 1e-12
+        vw = _ramp(vw, v_old if late else v_cmd, alpha, dv)
+        ww = _ramp(ww, om_old if late else om_cmd, alpha, dw)
+        sv += vw
+        sw += ww
+    wheels[i, 0] = vw
+    wheels[i, 1] = ww
+    return sv / n, sw / n
+
+
 # Drivers: each loops one world's kernel over the batch, serially or with threads (prange).
 
 
@@ -425,7 +477,7 @@ def step_serial(
     prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_sectors, prev_action, arena,
     circles, n_circles, boxes, n_boxes, n_dyn, dyn_first, mode, speed, waypoints, n_wp, target,
     direction, bounds, vel, rng_state, steps, max_steps, scans, obs, goal_distance, heading_error,
-    clearance, reward, terminated, truncated, collided, reached, twist,
+    clearance, reward, terminated, truncated, collided, reached, twist, wheels,
 ):  # fmt: skip
     """One step of every world (see _step_world)."""
     for i in range(poses.shape[0]):
@@ -433,7 +485,7 @@ def step_serial(
             i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_sectors, prev_action, arena,
             circles, n_circles, boxes, n_boxes, n_dyn, dyn_first, mode, speed, waypoints, n_wp, target,
             direction, bounds, vel, rng_state, steps, max_steps, scans, obs, goal_distance, heading_error,
-            clearance, reward, terminated, truncated, collided, reached, twist,
+            clearance, reward, terminated, truncated, collided, reached, twist, wheels,
         )  # fmt: skip
 
 
@@ -477,7 +529,7 @@ def step_parallel(
     prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_sectors, prev_action, arena,
     circles, n_circles, boxes, n_boxes, n_dyn, dyn_first, mode, speed, waypoints, n_wp, target,
     direction, bounds, vel, rng_state, steps, max_steps, scans, obs, goal_distance, heading_error,
-    clearance, reward, terminated, truncated, collided, reached, twist,
+    clearance, reward, terminated, truncated, collided, reached, twist, wheels,
 ):  # fmt: skip
     """One step of every world (see _step_world)."""
     for i in nb.prange(poses.shape[0]):
@@ -485,7 +537,7 @@ def step_parallel(
             i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_sectors, prev_action, arena,
             circles, n_circles, boxes, n_boxes, n_dyn, dyn_first, mode, speed, waypoints, n_wp, target,
             direction, bounds, vel, rng_state, steps, max_steps, scans, obs, goal_distance, heading_error,
-            clearance, reward, terminated, truncated, collided, reached, twist,
+            clearance, reward, terminated, truncated, collided, reached, twist, wheels,
         )  # fmt: skip
 
 

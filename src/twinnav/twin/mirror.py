@@ -79,6 +79,9 @@ class VirtualTwin:
         c.world.set_static(0, circles, boxes)
         c.world.set_dynamic(0, tuple(moving), seed=0)
         c.set_pose(0, odom.x, odom.y, odom.yaw)
+        # the wheels' present speeds: what a drive train (NavConfig.actuator_*) starts from
+        v, om = float(getattr(odom, "v", 0.0)), float(getattr(odom, "omega", 0.0))
+        c.set_wheels(0, v if math.isfinite(v) else 0.0, om if math.isfinite(om) else 0.0)
         c.set_goal(0, *(self.goal if goal is None else goal))
         if prev_action is not None:
             c.prev_action[0] = prev_action

@@ -141,6 +141,7 @@ class Waiter:
         core.set_pose(0, *(float(v) for v in src.poses[0]))
         core.set_goal(0, *(float(v) for v in src.goals[0]))
         core.prev_action[0] = src.prev_action[0]
+        core.wheels[0] = src.wheels[0]
         core.steps[0] = 0
         core.refresh(0)
         return core
