@@ -105,7 +105,9 @@ def ray_cluster():
     cluster.wait_for_nodes()
     from twinnav.experiments.execution import RayBackend
 
-    yield RayBackend(cluster.address)
+    backend = RayBackend(cluster.address)
+    backend.cluster = cluster  # for the test that adds a node and kills it
+    yield backend
     ray.shutdown()
     cluster.shutdown()
 
@@ -171,6 +173,33 @@ def test_ray_retries_a_killed_worker(ray_cluster):
     outs = run_tasks([Task("dies", PROBE, {"value": 1, "die_first": True})], ray_cluster)
     assert outs[0].status == "ok" and outs[0].result == {"value": 1, "attempt": 2}
     assert outs[0].attempts == 2 and "WorkerCrashedError" in outs[0].retries[0]
+
+
+def test_a_node_that_dies_mid_task_has_its_task_rerun_on_another_node(ray_cluster, tmp_path):
+    cluster = ray_cluster.cluster
+    doomed = cluster.add_node(num_cpus=1, object_store_memory=80 * 2**20)
+    cluster.wait_for_nodes()
+    doomed_id = doomed.node_id
+    tasks = [  # three 4 s tasks on three one-CPU nodes: one of them runs on the doomed node
+        Task(f"n{i}", PROBE, {"value": i, "sleep_s": 4.0, "files": {"o.txt": f"{i}"}},
+             tmp_path / f"n{i}")
+        for i in range(3)
+    ]  # fmt: skip
+    killer = threading.Timer(2.0, lambda: cluster.remove_node(doomed, allow_graceful=False))
+    killer.start()
+    try:
+        outs = run_tasks(tasks, ray_cluster, log=lambda m: None)
+    finally:
+        killer.join()
+    assert [o.status for o in outs] == ["ok"] * 3
+    assert [o.result["value"] for o in outs] == [0, 1, 2]
+    assert all((tmp_path / f"n{i}" / "o.txt").read_text() == f"{i}" for i in range(3))
+    rerun = [o for o in outs if o.attempts == 2]
+    assert len(rerun) == 1, [(o.key, o.attempts, o.retries) for o in outs]
+    assert any(n in rerun[0].retries[0] for n in ("NodeDiedError", "WorkerCrashedError"))
+    nodes = {n["NodeID"] for n in ray_cluster.ray.nodes()}
+    assert doomed_id in nodes and all(o.worker["node_id"] in nodes for o in outs)  # same ids
+    assert all(o.worker["node_id"] != doomed_id for o in outs)  # every result from a live node
 
 
 def test_ray_interrupt_cancels_its_running_tasks_and_keeps_what_finished(ray_cluster, tmp_path):
