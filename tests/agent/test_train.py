@@ -1,6 +1,7 @@
 """The training loop: it learns an easy task in CI time, and a killed run resumes."""
 
 import csv
+import dataclasses
 import functools
 import json
 import multiprocessing
@@ -182,3 +183,40 @@ def test_greedy_worlds_store_the_policy_s_own_action(tmp_path):
     assert np.abs(action[noisy] - tr.agent.act(obs[noisy])).mean() > 0.1
     with pytest.raises(ValueError, match="greedy_envs"):
         Trainer(tmp_path / "bad", TrainSettings(envs=2, greedy_envs=3), cfg)
+
+
+def _tiny(seed: int) -> TD3Config:
+    return TD3Config(hidden=(16, 16), replay_size=5_000, priority_size=5_000, seed=seed,
+                     torch_threads=1)  # fmt: skip
+
+
+def test_a_warm_start_begins_from_the_models_networks(tmp_path):
+    short = TrainSettings(scenario="easy", envs=2, episodes=1, learning_starts=10**9,
+                          eval_every=0, checkpoint_every=10**9)  # fmt: skip
+    Trainer(tmp_path / "first", short, _tiny(1), log=lambda *_: None).run()
+    first = load_checkpoint(tmp_path / "first")
+    said = []
+    init = dataclasses.replace(short, init=str(tmp_path / "first"))
+    warm = Trainer(tmp_path / "warm", init, _tiny(2), log=said.append)
+    cold = Trainer(tmp_path / "cold", short, _tiny(2), log=lambda *_: None)
+    obs = np.random.default_rng(0).uniform(-1, 1, (8, NavConfig().obs_dim)).astype(np.float32)
+    np.testing.assert_array_equal(warm.agent.act(obs), first.agent.act(obs))
+    assert not np.array_equal(cold.agent.act(obs), first.agent.act(obs))  # seed 2's own nets
+    assert any("started from the networks of" in m for m in said)
+    assert len(warm.replay) == 0  # the buffers start empty
+
+
+def test_a_warm_start_that_does_not_fit_is_one_line_and_touches_nothing(tmp_path, capsys):
+    short = TrainSettings(scenario="easy", envs=2, episodes=1, learning_starts=10**9,
+                          eval_every=0, checkpoint_every=10**9)  # fmt: skip
+    Trainer(tmp_path / "small", short, _tiny(1), log=lambda *_: None).run()
+    # the default (paper) config has 800/600 networks: the 16/16 ones do not fit
+    rc = main(["train", "--out", str(tmp_path / "r"), "--init", str(tmp_path / "small"),
+               "--episodes", "1"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "do not fit" in err and str(tmp_path / "small") in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    rc = main(["train", "--out", str(tmp_path / "r"), "--init", str(tmp_path / "none"),
+               "--episodes", "1"])  # fmt: skip
+    assert rc == 2 and "Traceback" not in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

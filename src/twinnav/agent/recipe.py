@@ -24,6 +24,7 @@ import dataclasses
 
 from twinnav.agent.config import TD3Config
 from twinnav.agent.train import TrainSettings
+from twinnav.envs.config import HUSKY_DRIVE_TRAIN
 
 SHIPPED_SETTINGS = TrainSettings(
     scenario="train",
@@ -40,19 +41,12 @@ SHIPPED_SETTINGS = TrainSettings(
 )
 
 
-# The physical Husky's drive train (docs/REALITY.md, the ``default`` profile): Clearpath's A200
-# control.yaml ramps (1 m/s^2, 1 rad/s^2), a 0.1 s wheel lag and 0.05 s of command latency. The
-# paper's robot follows every command at once; a policy trained so flips its turn rate each step
-# and, on the real robot's ramps, swings into walls in a corridor.
-HUSKY_DRIVE = {
-    "actuator_tau": 0.1,
-    "max_linear_accel": 1.0,
-    "max_angular_accel": 1.0,
-    "command_latency": 0.05,
-}
-
-# ``--recipe husky``: the shipped recipe on the Husky's drive train.
-HUSKY_SETTINGS = dataclasses.replace(SHIPPED_SETTINGS, nav={**SHIPPED_SETTINGS.nav, **HUSKY_DRIVE})
+# ``--recipe husky``: the shipped recipe on the Husky's drive train (envs.config). A policy
+# trained on the paper's robot, whose wheels follow every command at once, flips its turn rate
+# from step to step and, on the real robot's ramps, swings into the walls of a corridor.
+HUSKY_SETTINGS = dataclasses.replace(
+    SHIPPED_SETTINGS, nav={**SHIPPED_SETTINGS.nav, **HUSKY_DRIVE_TRAIN}
+)
 
 RECIPES = ("paper", "shipped", "husky")
 
@@ -68,3 +62,9 @@ def shipped_td3_config() -> TD3Config:
         seed=0,
         torch_threads=1,  # one intra-op thread: the simulator and the OS share the 2 cores
     )
+
+
+def husky_td3_config() -> TD3Config:
+    """``--recipe husky``: the shipped hyperparameters, started from the shipped networks
+    (``--init``), so exploration starts low: the policy already drives."""
+    return dataclasses.replace(shipped_td3_config(), expl_noise_start=0.3, expl_decay_steps=30_000)

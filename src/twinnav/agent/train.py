@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from twinnav.agent.buffers import MixedSampler, PrioritizedBuffer, ReplayBuffer
-from twinnav.agent.checkpoint import Checkpoint, save_checkpoint
+from twinnav.agent.checkpoint import Checkpoint, load_checkpoint, save_checkpoint
 from twinnav.agent.config import TD3Config, check_fits_machine
 from twinnav.agent.progress import TrainProgress
 from twinnav.agent.runfolder import newest_valid_checkpoint, prepare_run_folder, truncate_log
@@ -83,6 +83,10 @@ class TrainSettings:
     """Stop once an evaluation on the training scenario reaches this success rate."""
     nav: dict = field(default_factory=dict)
     """Overrides of :class:`~twinnav.envs.config.NavConfig`."""
+    init: str | None = None
+    """A model (run folder, checkpoint) whose networks and optimizer state start the run in
+    place of fresh ones: fine-tuning, e.g. the shipped policy on the Husky's drive train. Its
+    networks must have this config's sizes; the buffers start empty."""
 
 
 MAX_ENVS = 4096
@@ -123,6 +127,8 @@ def check_settings(s: TrainSettings) -> None:
     number("target_success", 0.0, 1.0, optional=True)
     if not isinstance(s.nav, dict):
         raise ConfigError(f"TrainSettings.nav: must be a dict of NavConfig fields, got {s.nav!r}")
+    if s.init is not None and not isinstance(s.init, str):
+        raise ConfigError(f"TrainSettings.init: must be a model path, got {s.init!r}")
 
 
 class Trainer:
@@ -153,6 +159,8 @@ class Trainer:
             raise ConfigError(f"TrainSettings.nav: {exc}") from None
         obs_dim = self.nav.obs_dim
         check_fits_machine(config, obs_dim, 2, buffers=True)
+        # a warm start's model is read before the run folder is touched: a bad one changes nothing
+        init = load_checkpoint(settings.init) if settings.init is not None else None
         moved = prepare_run_folder(self.out, resume, restart)
         if moved is not None:
             self.log(f"moved the old run {self.out} aside to {moved}")
@@ -176,6 +184,19 @@ class Trainer:
         self._update_credit = 0.0
         if resume:
             self._resume()
+        if init is not None and self.env_steps == 0:  # a resumed run has its own networks
+            self._warm_start(settings.init, init)
+
+    def _warm_start(self, model: str, ck: Checkpoint) -> None:
+        """Start from ``ck``'s networks and optimizer state (CheckpointError if unfit)."""
+        try:
+            self.agent.load_state_dict(ck.agent.state_dict())
+        except (RuntimeError, KeyError, ValueError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise CheckpointError(
+                Path(model), f"its networks do not fit this run's config ({first})"
+            ) from None
+        self.log(f"started from the networks of {model}")
 
     def _say(self, msg: str) -> None:
         if self.bar is not None:

@@ -131,7 +131,13 @@ def add_train(sub) -> None:
     s.add_argument(
         "--recipe", choices=["paper", "shipped", "husky"], default="paper",
         help="paper: Table I as is; shipped: the recipe of the shipped model; husky: shipped on "
-        "the Husky's drive train (lag, ramps, latency; docs/TRAINING.md)",
+        "the Husky's drive train (lag, ramps, latency), started from the shipped model "
+        "(docs/TRAINING.md)",
+    )  # fmt: skip
+    s.add_argument(
+        "--init", default=None, metavar="MODEL",
+        help="start from this model's networks (a run folder or checkpoint; fine-tuning); "
+        "the buffers start empty",
     )  # fmt: skip
     s.set_defaults(run="twinnav.cli.learning:train")
 

@@ -3,9 +3,21 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
+
+# The physical Husky A200's drive train (docs/REALITY.md, the ``default`` profile): Clearpath's
+# ROS 2 control.yaml ramps (1 m/s^2, 1 rad/s^2), a 0.1 s wheel lag, 0.05 s of command latency.
+HUSKY_DRIVE_TRAIN = {
+    "actuator_tau": 0.1,
+    "max_linear_accel": 1.0,
+    "max_angular_accel": 1.0,
+    "command_latency": 0.05,
+}
+DRIVE_TRAIN_FIELDS = tuple(HUSKY_DRIVE_TRAIN)
+# What the twin's robot model may be: the policy's training assumption, the Husky's, or none
+DRIVE_TRAINS = ("model", "husky", "none")
 
 
 @dataclass(frozen=True)
@@ -103,6 +115,18 @@ class NavConfig:
         om = np.clip(np.asarray(omega, dtype=np.float64), -self.omega_max, self.omega_max)
         a0 = 2.0 * (v - self.v_min) / (self.v_max - self.v_min) - 1.0
         return np.stack([a0, om / self.omega_max], axis=-1).astype(np.float32)
+
+    def with_drive_train(self, which: str) -> NavConfig:
+        """This config with the drive train ``which`` (DRIVE_TRAINS): ``model`` keeps its own,
+        ``husky`` the Husky A200's, ``none`` wheels that follow the command at once."""
+        if which == "model":
+            return self
+        if which == "husky":
+            return replace(self, **HUSKY_DRIVE_TRAIN)
+        if which == "none":
+            return replace(self, actuator_tau=0.0, max_linear_accel=None,
+                           max_angular_accel=None, command_latency=0.0)  # fmt: skip
+        raise ValueError(f"drive train must be one of {DRIVE_TRAINS}, got {which!r}")
 
     def to_dict(self) -> dict:
         return asdict(self)

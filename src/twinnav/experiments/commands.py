@@ -15,7 +15,12 @@ from pathlib import Path
 from twinnav.agent.checkpoint import save_policy
 from twinnav.agent.config import ConfigError, TD3Config
 from twinnav.agent.export import export_onnx
-from twinnav.agent.recipe import HUSKY_SETTINGS, SHIPPED_SETTINGS, shipped_td3_config
+from twinnav.agent.recipe import (
+    HUSKY_SETTINGS,
+    SHIPPED_SETTINGS,
+    husky_td3_config,
+    shipped_td3_config,
+)
 from twinnav.agent.runfolder import resume_config
 from twinnav.agent.train import Trainer, TrainSettings
 from twinnav.dashboard import Dashboard, WebHuman, pace
@@ -29,6 +34,7 @@ from twinnav.experiments.missions import (
     summarize_missions,
 )
 from twinnav.experiments.planner_report import per_family, suite_scenarios
+from twinnav.experiments.pretrained import DEFAULT_MODEL
 from twinnav.experiments.recording import MissionRecorder
 from twinnav.experiments.ros2_mission import Ros2Session, file_world, wants_ros2
 from twinnav.experiments.status import StatusLine, with_status
@@ -79,9 +85,12 @@ def train(args) -> int:
     out = Path(args.out)
     cfg = None
     recipe = getattr(args, "recipe", "paper")
-    if recipe in ("shipped", "husky"):
-        cfg = shipped_td3_config()
-        base = SHIPPED_SETTINGS if recipe == "shipped" else HUSKY_SETTINGS
+    init = getattr(args, "init", None)
+    if recipe == "shipped":
+        cfg, base = shipped_td3_config(), SHIPPED_SETTINGS
+    elif recipe == "husky":  # fine-tunes the shipped model unless --init names another
+        cfg, base = husky_td3_config(), HUSKY_SETTINGS
+        init = init or str(DEFAULT_MODEL)
     else:
         base = TrainSettings()
     if args.resume:
@@ -98,6 +107,7 @@ def train(args) -> int:
         if args.target_success is not None
         else base.target_success,
         eval_every=args.eval_every,
+        init=str(init) if init else None,
     )
     if args.utd is not None:
         settings.utd = args.utd

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from twinnav.envs.config import NavConfig
+from twinnav.envs.config import DRIVE_TRAINS, NavConfig
 from twinnav.robots.base import GroundTruth, Odometry, Robot, Scan, Stepped
 from twinnav.twin.freespace import free_space_probe
 from twinnav.twin.localization import WallLocalizer, odom_at
@@ -48,6 +48,9 @@ class TwinSettings:
     realtime: bool = False  # pace cycles by the wall clock (a real robot); sim robots advance
     localize: bool = True  # twin methods correct odometry drift against the known walls
     planner: str = "none"  # "astar": twin methods drive to subgoals on a remembered map
+    # the twin's model of the robot's wheels (NavConfig.with_drive_train): "model" as the
+    # policy was trained, "husky" the Husky A200's lag, ramps and latency, "none" instant
+    drive_train: str = "model"
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
     watch: WatchSettings = field(default_factory=WatchSettings)  # stale, lost, jumps
@@ -142,11 +145,14 @@ class TwinRuntime:
             raise ValueError(f"method must be one of {METHODS}, got {st.method!r}")
         if st.planner not in PLANNERS:
             raise ValueError(f"planner must be one of {PLANNERS}, got {st.planner!r}")
+        if st.drive_train not in DRIVE_TRAINS:
+            raise ValueError(f"drive_train must be one of {DRIVE_TRAINS}, got {st.drive_train!r}")
         self.nav = nav or NavConfig()
         self.agent = agent
         self.goal = (float(goal[0]), float(goal[1]))
         self.width, self.height = float(width), float(height)
-        self.twin = VirtualTwin(width, height, self.goal, self.nav)
+        # the mirrored robot (look-ahead, retraining, validation) drives on this drive train
+        self.twin = VirtualTwin(width, height, self.goal, self.nav.with_drive_train(st.drive_train))
         self.navigator = (  # the remembered map and the planner (twin methods only)
             Navigator(
                 width, height, self.goal, self.nav.collision_distance, st.safety.retrain_clearance
