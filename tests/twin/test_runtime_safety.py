@@ -364,3 +364,31 @@ def test_walkers_are_still_mirrored_as_moving():
     rt.run()
     assert len(movers) == 100
     assert any(movers[:20]) and sum(m > 0 for m in movers) >= 80
+
+
+@pytest.mark.parametrize("which", ["model", "husky", "none"])
+def test_the_twins_robot_drives_on_the_drive_train_it_is_told(which):
+    from twinnav.envs.config import HUSKY_DRIVE_TRAIN
+
+    sc = load_scenario("test-close")
+    robot = SimulatedRobot(sc, "default", seed=0)
+    trained = NavConfig(**HUSKY_DRIVE_TRAIN)  # a model trained on the Husky's wheels
+    st = TwinSettings(method="td3dt", drive_train=which, max_retrainings=0)
+    rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, FixedPolicy(1.0, 1.0), st,
+                     nav=trained, buffers=(None, None, None))  # fmt: skip
+    core = rt.twin.core
+    assert core.config.has_drive_train == (which != "none")
+    # the look-ahead of a hard left turn: instant wheels turn 1 rad/s at once, the Husky's ramp up
+    core.set_wheels(0, 0.0, 0.0)
+    yaw = float(core.poses[0, 2])
+    for _ in range(5):
+        core.step(np.array([[1.0, 1.0]]))
+    turned = float(core.poses[0, 2]) - yaw
+    assert turned == pytest.approx(0.5) if which == "none" else 0.05 < turned < 0.25
+    assert rt.nav is trained  # the policy's own observation and action mapping are unchanged
+
+
+def test_an_unknown_drive_train_is_refused():
+    sc = load_scenario("test-close")
+    with pytest.raises(ValueError, match="drive_train"):
+        TwinRuntime(None, sc.width, sc.height, sc.goal, None, TwinSettings(drive_train="tank"))

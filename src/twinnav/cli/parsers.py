@@ -31,6 +31,14 @@ def _planner(s, default: str = PRODUCT_PLANNER) -> None:
     )  # fmt: skip
 
 
+def _drive_train(s) -> None:
+    s.add_argument(
+        "--drive-train", choices=("model", "husky", "none"), default="model",
+        help="the twin's model of the robot's wheels: model (default) as the policy was trained, "
+        "husky the Husky A200's lag, ramps and latency, none instant (docs/REALITY.md)",
+    )  # fmt: skip
+
+
 def _suite(s) -> None:
     s.add_argument("--suite", type=v.text, default=None, help=SUITE_HELP)
     s.add_argument(
@@ -75,6 +83,7 @@ def add_demo(sub) -> None:
     s.add_argument("--model", type=v.text, help=MODEL_HELP)
     _retrain_seconds(s, 45.0)
     _planner(s)
+    _drive_train(s)
     s.set_defaults(run="twinnav.cli.missions:demo")
 
 
@@ -152,6 +161,7 @@ def add_eval(sub) -> None:
     s.add_argument("--scenario", action="append", type=v.text, help=SCENARIO_HELP + " (repeat)")
     _suite(s)
     _planner(s)
+    _drive_train(s)
     s.add_argument(
         "--episodes", type=v.eval_episodes, default=None,
         help="episodes per scenario (default 10; 1 per suite world)",
@@ -223,6 +233,7 @@ def add_twin(sub) -> None:
     add_ros2_arguments(s, v.domain_id, v.interface)
     _retrain_seconds(s, None)
     _planner(s)
+    _drive_train(s)
     _quiet(s)
     s.set_defaults(run="twinnav.cli.missions:twin")
 

@@ -287,7 +287,8 @@ def _planner(args) -> str:
 def _settings(args):
     seconds = getattr(args, "retrain_seconds", None)
     retrain = RetrainSettings(max_seconds=seconds) if seconds else RetrainSettings()
-    return TwinSettings(retrain=retrain, planner=_planner(args))
+    drive = getattr(args, "drive_train", "model")
+    return TwinSettings(retrain=retrain, planner=_planner(args), drive_train=drive)
 
 
 # -- twin ---------------------------------------------------------------------------------------

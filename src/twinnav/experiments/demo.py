@@ -43,6 +43,7 @@ def run(
     force: bool = False,
     retrain: RetrainSettings | None = None,
     planner: str = "none",
+    drive_train: str = "model",
 ) -> dict:
     """The demo mission into ``out``; a folder that holds a demo already needs ``force``.
 
@@ -83,7 +84,9 @@ def run(
 
     try:
         settings = TwinSettings(
-            retrain=retrain or RetrainSettings(max_seconds=retrain_seconds), planner=planner
+            retrain=retrain or RetrainSettings(max_seconds=retrain_seconds),
+            planner=planner,
+            drive_train=drive_train,
         )
         rep = run_mission(
             sc,
@@ -135,5 +138,6 @@ def main(args) -> int:
         retrain_seconds=args.retrain_seconds,
         force=getattr(args, "force", False),
         planner=getattr(args, "planner", "none"),
+        drive_train=getattr(args, "drive_train", "model"),
     )
     return 0

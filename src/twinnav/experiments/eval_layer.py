@@ -79,7 +79,11 @@ def mission_task(inputs: dict, workdir) -> dict:
         sc,
         method,
         pre,
-        settings=TwinSettings(retrain=retrain, planner=inputs["planner"]),
+        settings=TwinSettings(
+            retrain=retrain,
+            planner=inputs["planner"],
+            drive_train=inputs.get("drive_train", "model"),
+        ),  # fmt: skip
         reality=inputs["reality"],
         seed=seed,
         robot=inputs["robot"],
@@ -129,6 +133,7 @@ def layer_missions(backend, args, model, scenarios, planner: str) -> list[Missio
                 "reality": args.reality or "default",
                 "robot": args.robot,
                 "planner": planner,
+                "drive_train": getattr(args, "drive_train", "model"),
                 "retrain_seconds": getattr(args, "retrain_seconds", None),
             },
         )  # fmt: skip
