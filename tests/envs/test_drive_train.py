@@ -113,3 +113,17 @@ def test_the_drive_train_round_trips_through_a_dict():
     cfg = drive_config(DEFAULT)
     assert NavConfig.from_dict(cfg.to_dict()) == cfg and cfg.has_drive_train
     assert not NavConfig().has_drive_train
+
+
+def test_the_simulated_physical_robot_lags_once_whatever_the_model_was_trained_on():
+    from twinnav.robots.simulated import SimulatedRobot
+
+    robots = [SimulatedRobot("test-close", DEFAULT, seed=0, config=cfg)
+              for cfg in (NavConfig(), drive_config(DEFAULT))]  # fmt: skip
+    assert not any(r.world_config.has_drive_train for r in robots)
+    for r in robots:
+        for _ in range(10):
+            r.send_velocity(1.0, 1.0)
+            r.advance(0.1)
+    a, b = (r.truth()["pose"] for r in robots)
+    assert a == pytest.approx(b)

@@ -84,7 +84,7 @@ class GapRobot:
     config
         The task's settings: ``dt`` (physics step), the lidar, ``collision_distance`` and
         ``goal_radius``. The true world uses them with the Husky's own velocity limits
-        (``world_config``).
+        (``world_config``), never its drive train: the profile's is the one that applies.
     layout
         The episode's world; drawn from the scenario with ``seed`` when omitted.
     cmd_timeout
@@ -113,9 +113,12 @@ class GapRobot:
         self.scenario = scenario
         self.profile = profile
         self.config = config or NavConfig()
+        # the profile's drive train moves the wheels; the true world's body follows them at once
+        # (a model trained on a drive train must not have its wheels lag twice)
         self.world_config = replace(
-            self.config, v_min=HUSKY_V_REVERSE, v_max=HUSKY_V_MAX, omega_max=HUSKY_OMEGA_MAX
-        )
+            self.config.with_drive_train("none"),
+            v_min=HUSKY_V_REVERSE, v_max=HUSKY_V_MAX, omega_max=HUSKY_OMEGA_MAX,
+        )  # fmt: skip
         self.cmd_timeout = float(cmd_timeout)
 
         # Seeding: one SeedSequence, one stream per use, so that e.g. giving a layout does not
