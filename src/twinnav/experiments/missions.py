@@ -91,6 +91,7 @@ class MissionReport:
     waiting_time_s: float = 0.0  # [s] held in WAITING for movers to pass (not travel time)
     waits: int = 0  # waits begun ...
     waits_resolved: int = 0  # ... and those that ended with the way clear, without retraining
+    recovery_steps: int = 0  # control steps the twin turned the robot on the spot (spin recovery)
 
     def summary(self) -> str:
         pose = (
@@ -109,6 +110,9 @@ class MissionReport:
         if self.waits:
             lines.append(f"  waited for movers {self.waits} times, {self.waits_resolved} "
                          "resolved without retraining")  # fmt: skip
+        if self.recovery_steps:
+            lines.append(f"  turned on the spot towards the path for {self.recovery_steps} "
+                         "control steps (the twin's recovery, not the policy)")  # fmt: skip
         for k, r in enumerate(self.retrainings):
             lines.append(
                 f"  retraining {k + 1} at t={r['time_s']:.1f} s ({r['reason']}): "
@@ -239,6 +243,7 @@ def _report(sc: Scenario, method, reality, seed, res: MissionResult, forgetting)
         waiting_time_s=res.waiting_time_s,
         waits=res.waits,
         waits_resolved=res.waits_resolved,
+        recovery_steps=res.recovery_steps,
     )
 
 
@@ -269,6 +274,7 @@ def _block(rs: list[MissionReport]) -> dict:
         "mean_waiting_time_s": _mean([r.waiting_time_s for r in succ]),
         "waits": sum(r.waits for r in rs),
         "waits_resolved": sum(r.waits_resolved for r in rs),  # retrainings a wait avoided
+        "recovery_steps": sum(r.recovery_steps for r in rs),  # the twin's turns, not the policy
         "retrainings": len(retr),
         "mean_retrain_time_s": _mean([x["seconds"] for x in retr]),
         "physical_collisions": sum(r.physical_collisions for r in rs),

@@ -116,6 +116,11 @@ class OccupancyMap:
             self.version += 1
         return changed
 
+    @property
+    def sweeps(self) -> int:
+        """Sweeps folded in so far."""
+        return self._sweep
+
     def occupied(self) -> np.ndarray:
         """Occupied cells (ny, nx), rows = y; unknown and free cells are False. Do not modify."""
         return self._occupied

@@ -28,6 +28,7 @@ from twinnav.twin.modes import ModeMachine
 from twinnav.twin.navigation import PLANNERS, Navigator
 from twinnav.twin.perception import Perception
 from twinnav.twin.policy import NumpyActor
+from twinnav.twin.recovery import RECOVERIES, Recovery, RecoverySettings
 from twinnav.twin.retrain import HumanInput, Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetyCheck, SafetySettings, Verdict
 from twinnav.twin.tracking import Tracker
@@ -36,6 +37,9 @@ from twinnav.twin.watchdog import DataWatch, Problem, WatchSettings
 from twinnav.types import Link, Mode, Outcome, RetrainEnd, Risk
 
 METHODS = ("td3", "td3dt", "hitl")
+
+
+MAP_SWEEPS = 2  # with a planner the robot starts once the map holds this many sweeps
 
 
 @dataclass
@@ -51,6 +55,10 @@ class TwinSettings:
     # the twin's model of the robot's wheels (NavConfig.with_drive_train): "model" as the
     # policy was trained, "husky" the Husky A200's lag, ramps and latency, "none" instant
     drive_train: str = "model"
+    # with a planner: "spin" turns on the spot towards the path where the policy's own action
+    # is a static risk and the subgoal lies behind (twinnav.twin.recovery); "none" halts at once
+    recovery: str = "spin"
+    turn: RecoverySettings = field(default_factory=RecoverySettings)
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
     watch: WatchSettings = field(default_factory=WatchSettings)  # stale, lost, jumps
@@ -75,6 +83,7 @@ class MissionResult:
     waiting_time_s: float = 0.0  # [s] held in WAITING for movers to pass
     waits: int = 0  # waits begun ...
     waits_resolved: int = 0  # ... and those that ended with the way clear (no retraining)
+    recovery_steps: int = 0  # control steps the twin turned the robot on the spot (not the policy)
 
 
 def observation_from_scan(scan: Scan, odom: Odometry, goal, prev_action, cfg: NavConfig):
@@ -162,6 +171,13 @@ class TwinRuntime:
         )
         self.perception = Perception(width, height)
         self.tracker = Tracker()
+        if st.recovery not in RECOVERIES:
+            raise ValueError(f"recovery must be one of {RECOVERIES}, got {st.recovery!r}")
+        self.recovery = (  # the spin recovery (with a planner only: it turns towards the path)
+            Recovery(st.turn, st.safety.margin)
+            if self.navigator is not None and st.recovery == "spin"
+            else None
+        )
         self.safety = SafetyCheck(st.safety)
         self.waiter = Waiter(st.wait, st.safety)
         self.modes = ModeMachine(Mode.AUTONOMOUS)
@@ -324,6 +340,11 @@ class TwinRuntime:
                                 range_sigma=self.perception.config.range_sigma)  # fmt: skip
         tracks = self.tracker.update(detections, scan.stamp, free)
         nav = self._navigate(scan, seen_from, odom, tracks)
+        if nav is not None and self.navigator.map.sweeps < MAP_SWEEPS:
+            # a cell needs two sweeps' hits (spurious returns): before that the map is empty
+            # and the planner would send the policy straight at the goal through any wall
+            self._halt("building the map (its first sweeps)")
+            return None
         self.twin.mirror(tracks, odom, self.prev_action,
                          goal=nav and nav.subgoal, map_boxes=nav.boxes if nav else ())  # fmt: skip
         dt = self.settings.control_dt
@@ -331,6 +352,8 @@ class TwinRuntime:
                                     progress=self._progress())  # fmt: skip
         self.last_verdict = verdict
         if verdict.risk is None:
+            if self.recovery is not None:
+                self.recovery.stop()
             if self.modes.mode == Mode.WAITING:
                 waited = self.waiter.end(self.clock, resolved=True)
                 self.modes.to(Mode.AUTONOMOUS, self.clock, f"the way is clear after {waited:.1f} s")
@@ -344,6 +367,9 @@ class TwinRuntime:
         wait = self.waiter.judge(self.twin, verdict, self._policy, self.clock, dt)
         if wait.wait:
             return self._hold(wait.reason, wait.twist)
+        turn = self._turn(verdict, nav)
+        if turn is not None:
+            return self._forward(turn)
         reason = verdict.risk
         if self.waiter.waiting:
             reason = f"{wait.reason} ({verdict.risk})"
@@ -354,6 +380,20 @@ class TwinRuntime:
         if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
             return Outcome.OPERATOR_NEEDED
         return _Retrain(reason)
+
+    def _turn(self, verdict: Verdict, nav) -> np.ndarray | None:
+        """The spin recovery's action for this risk (None: halt as usual); said when it begins."""
+        if self.recovery is None or self.waiter.waiting:
+            return None
+        was = self.recovery.turning
+        has_path = nav is not None and nav.path is not None
+        action = self.recovery.turn(self.twin.core, verdict.kind, has_path)
+        if action is not None and not was:
+            if self.modes.mode == Mode.HALTED:
+                self.modes.to(Mode.AUTONOMOUS, self.clock, "turning on the spot")
+            self._event(Mode.AUTONOMOUS, f"{verdict.risk}: turning on the spot towards the "
+                                         "planned path first")  # fmt: skip
+        return action
 
     def _navigate(self, scan: Scan, seen_from: Odometry, odom: Odometry, tracks):
         """With a planner: fold the scan into the map, plan, pick the subgoal (else None). A
@@ -463,6 +503,7 @@ class TwinRuntime:
             list(self.modes.log), log.trajectory,
             log.pose_err if truth is not None else float("nan"), list(self.events), log.error,
             log.waiting_steps * st.control_dt, self.waiter.waits, self.waiter.resolved,
+            self.recovery.steps if self.recovery is not None else 0,
         )  # fmt: skip
 
     def _iteration(self, log: _MissionLog, truth: GroundTruth | None) -> Outcome | None:

@@ -1,0 +1,95 @@
+"""A recovery the twin tries before it halts: turn on the spot towards the planner's path.
+
+A policy trained on goals in open space answers a subgoal *behind* it (a dead end to back out
+of, a wall it starts facing, a room whose exit is behind) with a forward arc, and in a narrow
+place that arc is a predicted collision: the robot halts and retrains, where turning round first
+would have done. Nav2's behaviour trees answer the same trouble with a *spin* recovery.
+:class:`Recovery` is that, for the twin with a planner (``TwinSettings.recovery = "spin"``):
+
+* it is tried only for a static risk the waiter did not take (a predicted collision or the
+  clearance rule, never no-progress or stale data), with a planned path, when the subgoal lies
+  more than ``start_angle`` off the heading;
+* the turn (v = 0, omega = +-omega_max towards the subgoal) passes the same look-ahead as any
+  action, with the movers advancing: it may come no closer to anything than the robot is
+  (:class:`~twinnav.twin.safety.ClearanceFloor`), so the safety check stays as strict;
+* once begun it goes on while the risk lasts, until the subgoal is within ``stop_angle`` of the
+  heading; the policy's own action is checked first every cycle and drives as soon as it is safe;
+* at most ``max_steps`` turning steps a mission (a turn that solves nothing ends in the halt it
+  replaced).
+
+The turning steps count in the mission report (``recovery_steps``): they are the twin's, not
+the policy's. The paper's methods (no planner) never turn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from twinnav.envs.core import NavCore
+from twinnav.twin.safety import ClearanceFloor
+from twinnav.types import Risk
+
+RECOVERIES = ("spin", "none")
+TURNABLE = (Risk.PREDICTED_COLLISION, Risk.CLEARANCE)
+
+
+@dataclass
+class RecoverySettings:
+    start_angle: float = math.radians(45.0)  # [rad] a subgoal this far off the heading: turn
+    stop_angle: float = math.radians(15.0)  # [rad] ... until it is this near
+    horizon_s: float = 1.5  # [s] the turn's look-ahead (the safety check's)
+    max_steps: int = 200  # turning steps a mission at most (20 s at 10 Hz)
+
+
+class Recovery:
+    """Decides each cycle whether the robot turns on the spot instead of halting."""
+
+    def __init__(self, settings: RecoverySettings | None = None, margin: float = 0.1):
+        self.settings = settings or RecoverySettings()
+        self.margin = margin  # [m] beyond the collision distance, as the look-ahead keeps
+        self.turning = False
+        self.steps = 0  # turning steps taken this mission
+
+    def stop(self) -> None:
+        self.turning = False
+
+    def turn(self, core: NavCore, kind: Risk | None, has_path: bool) -> np.ndarray | None:
+        """The action that turns world 0's robot towards its goal (the subgoal), or None when
+        no turn applies or the turn is not safe. ``core`` is restored exactly."""
+        s = self.settings
+        if kind not in TURNABLE or not has_path or self.steps >= s.max_steps:
+            self.turning = False
+            return None
+        error = float(core.heading_error[0])
+        limit = s.stop_angle if self.turning else s.start_angle
+        if abs(error) <= limit:
+            self.turning = False
+            return None
+        action = core.config.twist_to_action(0.0, math.copysign(core.config.omega_max, error))
+        if not self._safe(core, np.asarray(action, dtype=np.float64)):
+            self.turning = False
+            return None
+        self.turning = True
+        self.steps += 1
+        return np.asarray(action, dtype=np.float64)
+
+    def _safe(self, core: NavCore, action: np.ndarray) -> bool:
+        """The turn held over the horizon collides nowhere and comes no closer to anything."""
+        steps = max(1, int(round(self.settings.horizon_s / core.config.dt)))
+        start = float(core.clearance[0])
+        floor = ClearanceFloor(start, core.config.collision_distance + self.margin)
+        snap = core.snapshot(0)
+        distance = core.config.collision_distance
+        core.set_collision_distance(min(distance, start - 0.02))
+        try:
+            for _ in range(steps):
+                _, _, _, _, collided, _ = core.step(action.reshape(1, 2))
+                if collided[0] or not floor.ok(float(core.clearance[0])):
+                    return False
+            return True
+        finally:
+            core.restore(0, snap)
+            core.set_collision_distance(distance)
