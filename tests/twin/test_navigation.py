@@ -156,3 +156,43 @@ def test_a_subgoal_is_never_nearer_than_min_subgoal_unless_it_is_the_goal():
         pose = (pose[0] + 0.3 * (step.subgoal[0] - pose[0]) / max(d, 1e-9),
                 pose[1] + 0.3 * (step.subgoal[1] - pose[1]) / max(d, 1e-9), 0.0)  # fmt: skip
     assert checked > 5
+
+
+def test_the_mirror_takes_only_the_tracks_the_map_does_not_hold():
+    still = track(6.0, 7.5)
+    walking = track(8.0, 7.5, vy=0.5, moving=True)
+    early = track(9.0, 7.5, vx=0.6)  # fast and compact, not yet confirmed as moving
+    assert Navigator.unmapped([still, walking, early]) == [walking, early]
+
+
+def test_with_a_planner_the_twin_sees_a_corner_as_the_map_holds_it(tmp_path):
+    from twinnav.robots.simulated import SimulatedRobot
+    from twinnav.sim.scenario import parse_scenario
+    from twinnav.twin.runtime import TwinRuntime, TwinSettings
+
+    sc = parse_scenario({
+        "name": "l-corner", "arena": {"width": 12.0, "height": 10.0},
+        "robot": {"x": 4.0, "y": 4.0, "yaw": 3.9}, "goal": {"x": 10.0, "y": 8.0},
+        "obstacles": [  # an L of two 0.3 m walls, the robot 1.2 m from each, facing the corner
+            {"shape": "box", "x": 4.5, "y": 2.65, "length": 4.0, "width": 0.3, "yaw": 0.0},
+            {"shape": "box", "x": 2.65, "y": 4.5, "length": 0.3, "width": 4.0, "yaw": 0.0},
+        ],
+    })  # fmt: skip
+    robot = SimulatedRobot(sc, "default", seed=0)
+    still = NavConfig().twist_to_action(0.0, 0.0)
+
+    class Still:
+        def act(self, obs, noise_sigma=0.0, rng=None):
+            return np.broadcast_to(still, np.asarray(obs).shape[:-1] + (2,)).copy()
+
+    st = TwinSettings(method="td3dt", planner="astar", max_steps=5, max_retrainings=0)
+    rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, Still(), st,
+                     buffers=(None, None, None), say=None)  # fmt: skip
+    for _ in range(5):
+        rt.cycle()
+        robot.advance(0.1)
+    assert rt.twin.circles == []  # no fitted shapes: the map's boxes alone
+    assert len(rt.twin.boxes) >= 2
+    truth = robot.truth()["clearance"]
+    # the map's cells: at most a cell closer than the truth, never farther (a safe error)
+    assert truth - 0.1 <= rt.twin.clearance <= truth + 0.02

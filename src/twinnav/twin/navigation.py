@@ -39,6 +39,11 @@ MIN_SUBGOAL = 1.5
 PATH_MARGIN = 0.05
 
 
+def is_mover(t) -> bool:
+    """A track the map must not remember: moving, or fast and compact before it is confirmed."""
+    return bool(t.is_moving or (math.hypot(t.vx, t.vy) > MOVER_SPEED and t.radius < MOVER_RADIUS))
+
+
 def split_method(name: str) -> tuple[str, str]:
     """``"td3dt+astar"`` -> ``("td3dt", "astar")``; a plain name keeps planner ``"none"``."""
     base, _, planner = str(name).partition("+")
@@ -102,11 +107,7 @@ class Navigator:
     def observe(self, scan: Scan, pose: tuple[float, float, float], tracks) -> bool:
         """Fold ``scan`` taken at ``pose`` (map frame) into the map; returns whether it changed.
         Returns on moving tracks (and on fast compact ones not yet confirmed) are not marked."""
-        movers = [
-            (t.x, t.y, t.radius)
-            for t in tracks
-            if t.is_moving or (math.hypot(t.vx, t.vy) > MOVER_SPEED and t.radius < MOVER_RADIUS)
-        ]
+        movers = [(t.x, t.y, t.radius) for t in tracks if is_mover(t)]
         flags = moving_returns(pose, scan.angles, scan.ranges, movers) if movers else None
         changed = self.map.update(
             pose, scan.angles, scan.ranges, scan.range_max, scan.range_min, flags
@@ -116,6 +117,14 @@ class Navigator:
             if self.tight is not None:
                 self.tight.set_map(self.map.occupied())
         return changed
+
+    @staticmethod
+    def unmapped(tracks) -> list:
+        """The tracks the map does not hold (movers and fast compact ones not yet confirmed):
+        with the map's boxes, the mirror's whole world. Static tracks are left out: the map
+        holds what they saw, cell by cell, where a fitted shape can be far off (a box fitted
+        to an L of two walls fills the corner between them)."""
+        return [t for t in tracks if is_mover(t)]
 
     def step(self, pos: tuple[float, float], now: float) -> NavStep:
         """The subgoal, path and mirror boxes for a robot at ``pos`` [m] at time ``now`` [s]."""

@@ -345,8 +345,11 @@ class TwinRuntime:
             # and the planner would send the policy straight at the goal through any wall
             self._halt("building the map (its first sweeps)")
             return None
-        self.twin.mirror(tracks, odom, self.prev_action,
-                         goal=nav and nav.subgoal, map_boxes=nav.boxes if nav else ())  # fmt: skip
+        if nav is not None:  # the static world is the remembered map's; the tracks add movers
+            self.twin.mirror(self.navigator.unmapped(tracks), odom, self.prev_action,
+                             goal=nav.subgoal, map_boxes=nav.boxes)  # fmt: skip
+        else:
+            self.twin.mirror(tracks, odom, self.prev_action)
         dt = self.settings.control_dt
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt,
                                     progress=self._progress())  # fmt: skip
