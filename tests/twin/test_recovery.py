@@ -11,7 +11,7 @@ import pytest
 from twinnav.envs.config import NavConfig
 from twinnav.robots.simulated import SimulatedRobot
 from twinnav.sim.suite import suite_world
-from twinnav.twin.recovery import Recovery
+from twinnav.twin.recovery import STOP_FIRST, Recovery
 from twinnav.twin.runtime import TwinRuntime, TwinSettings
 from twinnav.types import Risk
 
@@ -86,7 +86,10 @@ def test_a_turn_that_would_come_closer_is_refused():
     assert np.array_equal(core.poses[0], before)  # the look-ahead left the world as it was
     rec = Recovery()
     core.set_wheels(0, 1.0, 0.0)  # rolling at 1 m/s into the wall: the ramp cannot stop it in time
-    assert rec.turn(core, Risk.PREDICTED_COLLISION, True) is None
+    assert rec.turn(core, Risk.PREDICTED_COLLISION, True) == STOP_FIRST  # the e-stop first
+    assert rec.turn(core, Risk.PREDICTED_COLLISION, True) is None  # still rolling: halt for good
+    core.set_wheels(0, 0.0, 0.0)
+    assert isinstance(rec.turn(core, Risk.PREDICTED_COLLISION, True), np.ndarray)  # now it turns
     assert Recovery().turn(core, Risk.NO_PROGRESS, True) is None  # not a risk a turn answers
     assert Recovery().turn(core, Risk.PREDICTED_COLLISION, False) is None  # no path: no turn
 
@@ -97,3 +100,19 @@ def test_an_unknown_recovery_is_refused(bad):
     with pytest.raises(ValueError, match="recovery"):
         TwinRuntime(None, sc.width, sc.height, sc.goal, None,
                     TwinSettings(planner="astar", recovery=bad))  # fmt: skip
+
+
+@pytest.mark.shipped_model
+def test_a_robot_rolling_at_a_wall_is_stopped_before_it_turns(shipped_model):
+    # suite-doorway-0-008: at 1 m/s towards the wall when the clearance rule fires; a turn
+    # command is ramped (1 m/s^2) and rolled on into the wall; the e-stop first does not
+    from twinnav.experiments.missions import run_mission
+    from twinnav.experiments.pretrained import load_pretrained
+
+    pre = load_pretrained(str(shipped_model))
+    world = suite_world("doorway", 8, seed=0)
+    st = TwinSettings(planner="astar", max_steps=150, max_retrainings=1)
+    rep = run_mission(world, "td3dt", pre, seed=0, reality="default", settings=st)
+    assert rep.physical_collisions == 0 and rep.min_clearance_m >= 0.7, rep.summary()
+    stops = [t for t in rep.transitions if "stopping to turn on the spot" in str(t.reason)]
+    assert stops, rep.summary()

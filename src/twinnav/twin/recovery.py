@@ -9,6 +9,9 @@ would have done. Nav2's behaviour trees answer the same trouble with a *spin* re
 * it is tried only for a static risk the waiter did not take (a predicted collision or the
   clearance rule, never no-progress or stale data), with a planned path, when the subgoal lies
   more than ``start_angle`` off the heading;
+* it begins from standstill: a robot still rolling (odometry faster than ``standing_speed``) is
+  stopped first with the e-stop, exactly as a halt would stop it (a turn command is ramped:
+  at 1 m/s on the Husky's 1 m/s^2 it would roll on for half a metre), and turns next cycle;
 * the turn (v = 0, omega = +-omega_max towards the subgoal) passes the same look-ahead as any
   action, with the movers advancing: it may come no closer to anything than the robot is
   (:class:`~twinnav.twin.safety.ClearanceFloor`), so the safety check stays as strict;
@@ -34,6 +37,7 @@ from twinnav.types import Risk
 
 RECOVERIES = ("spin", "none")
 TURNABLE = (Risk.PREDICTED_COLLISION, Risk.CLEARANCE)
+STOP_FIRST = "stop first"  # Recovery.turn: a turn applies, but the robot must stand first
 
 
 @dataclass
@@ -42,6 +46,7 @@ class RecoverySettings:
     stop_angle: float = math.radians(15.0)  # [rad] ... until it is this near
     horizon_s: float = 1.5  # [s] the turn's look-ahead (the safety check's)
     max_steps: int = 200  # turning steps a mission at most (20 s at 10 Hz)
+    standing_speed: float = 0.05  # [m/s] faster than this (odometry): stop first, then turn
 
 
 class Recovery:
@@ -52,13 +57,15 @@ class Recovery:
         self.margin = margin  # [m] beyond the collision distance, as the look-ahead keeps
         self.turning = False
         self.steps = 0  # turning steps taken this mission
+        self._stopping = False  # the last answer was STOP_FIRST
 
     def stop(self) -> None:
-        self.turning = False
+        self.turning = self._stopping = False
 
-    def turn(self, core: NavCore, kind: Risk | None, has_path: bool) -> np.ndarray | None:
-        """The action that turns world 0's robot towards its goal (the subgoal), or None when
-        no turn applies or the turn is not safe. ``core`` is restored exactly."""
+    def turn(self, core: NavCore, kind: Risk | None, has_path: bool) -> np.ndarray | str | None:
+        """The action that turns world 0's robot towards its goal (the subgoal); ``STOP_FIRST``
+        when a turn applies but the robot still rolls (``core.wheels``: odometry's speeds);
+        None when no turn applies or the turn is not safe. ``core`` is restored exactly."""
         s = self.settings
         if kind not in TURNABLE or not has_path or self.steps >= s.max_steps:
             self.turning = False
@@ -68,6 +75,11 @@ class Recovery:
         if abs(error) <= limit:
             self.turning = False
             return None
+        if abs(float(core.wheels[0, 0])) > s.standing_speed:
+            # one e-stop; a robot that still rolls the cycle after is halted as usual
+            self._stopping = not self._stopping
+            return STOP_FIRST if self._stopping else None
+        self._stopping = False
         action = core.config.twist_to_action(0.0, math.copysign(core.config.omega_max, error))
         if not self._safe(core, np.asarray(action, dtype=np.float64)):
             self.turning = False

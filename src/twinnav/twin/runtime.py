@@ -371,6 +371,9 @@ class TwinRuntime:
         if wait.wait:
             return self._hold(wait.reason, wait.twist)
         turn = self._turn(verdict, nav)
+        if isinstance(turn, str):  # STOP_FIRST: the e-stop now, the turn from standstill next
+            self._halt(f"{verdict.risk}: stopping to turn on the spot")
+            return None
         if turn is not None:
             return self._forward(turn)
         reason = verdict.risk
@@ -384,14 +387,14 @@ class TwinRuntime:
             return Outcome.OPERATOR_NEEDED
         return _Retrain(reason)
 
-    def _turn(self, verdict: Verdict, nav) -> np.ndarray | None:
+    def _turn(self, verdict: Verdict, nav) -> np.ndarray | str | None:
         """The spin recovery's action for this risk (None: halt as usual); said when it begins."""
         if self.recovery is None or self.waiter.waiting:
             return None
         was = self.recovery.turning
         has_path = nav is not None and nav.path is not None
         action = self.recovery.turn(self.twin.core, verdict.kind, has_path)
-        if action is not None and not was:
+        if isinstance(action, np.ndarray) and not was:
             if self.modes.mode == Mode.HALTED:
                 self.modes.to(Mode.AUTONOMOUS, self.clock, "turning on the spot")
             self._event(Mode.AUTONOMOUS, f"{verdict.risk}: turning on the spot towards the "
