@@ -158,11 +158,20 @@ def test_a_subgoal_is_never_nearer_than_min_subgoal_unless_it_is_the_goal():
     assert checked > 5
 
 
-def test_the_mirror_takes_only_the_tracks_the_map_does_not_hold():
+def test_the_mirror_takes_confirmed_movers_and_the_returns_of_unconfirmed_fast_tracks():
     still = track(6.0, 7.5)
     walking = track(8.0, 7.5, vy=0.5, moving=True)
-    early = track(9.0, 7.5, vx=0.6)  # fast and compact, not yet confirmed as moving
-    assert Navigator.unmapped([still, walking, early]) == [walking, early]
+    early = track(6.0, 7.5, vx=0.6)  # fast and compact, not yet confirmed as moving
+    assert Navigator.unmapped([still, walking, early]) == [walking]
+    # the early track's returns are not remembered, but this cycle's mirror has their cells
+    nav = Navigator(W, H, GOAL, 0.7)
+    see(nav, (3.0, 7.5, 0.0), circles=[Circle(6.0, 7.5, 0.3)], tracks=[early])
+    assert not nav.map.occupied().any()
+    cells = nav.step((3.0, 7.5), now=0.0).boxes
+    assert cells and all(math.hypot(b.x - 6.0, b.y - 7.5) <= 0.3 + 0.1 for b in cells)
+    assert min(b.x for b in cells) == pytest.approx(5.75, abs=0.06)  # the near side, seen
+    nav.observe(make_scan((3.0, 7.5, 0.0), [], [], (W, H), stamp=1.0)[0], (3.0, 7.5, 0.0), [])
+    assert nav.step((3.0, 7.5), now=1.0).boxes == ()  # gone with the next sweep
 
 
 def test_with_a_planner_the_twin_sees_a_corner_as_the_map_holds_it(tmp_path):

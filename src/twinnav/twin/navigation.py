@@ -44,6 +44,19 @@ def is_mover(t) -> bool:
     return bool(t.is_moving or (math.hypot(t.vx, t.vy) > MOVER_SPEED and t.radius < MOVER_RADIUS))
 
 
+def _return_cells(pose, scan: Scan, flags: np.ndarray, res: float) -> list[Box]:
+    """The grid cells (boxes shrunk to their centres, as the map's) holding flagged returns."""
+    r = np.asarray(scan.ranges, dtype=np.float64)
+    keep = flags & np.isfinite(r)
+    if not keep.any():
+        return []
+    a = np.asarray(scan.angles, dtype=np.float64)[keep] + pose[2]
+    px, py = pose[0] + np.cos(a) * r[keep], pose[1] + np.sin(a) * r[keep]
+    cells = {(math.floor(x / res), math.floor(y / res)) for x, y in zip(px, py, strict=True)}
+    side = 0.02  # [m] one cell shrunk to its centre, as the map's boxes are (Navigator.boxes)
+    return [Box((i + 0.5) * res, (j + 0.5) * res, side, side, 0.0) for i, j in sorted(cells)]
+
+
 def split_method(name: str) -> tuple[str, str]:
     """``"td3dt+astar"`` -> ``("td3dt", "astar")``; a plain name keeps planner ``"none"``."""
     base, _, planner = str(name).partition("+")
@@ -103,12 +116,27 @@ class Navigator:
         self._boxes_version = -1
         self.replans = 0
         self.last: NavStep | None = None
+        self._transient: list[Box] = []  # this sweep's cells of unconfirmed fast tracks
 
     def observe(self, scan: Scan, pose: tuple[float, float, float], tracks) -> bool:
         """Fold ``scan`` taken at ``pose`` (map frame) into the map; returns whether it changed.
         Returns on moving tracks (and on fast compact ones not yet confirmed) are not marked."""
         movers = [(t.x, t.y, t.radius) for t in tracks if is_mover(t)]
         flags = moving_returns(pose, scan.angles, scan.ranges, movers) if movers else None
+        # returns of fast tracks not confirmed as moving: neither remembered nor fitted (a wall
+        # end whose seen part slides looks fast, and its fitted box overshoots the wall); the
+        # mirror gets them this cycle as the cells they fell in
+        maybe = [(t.x, t.y, t.radius) for t in tracks if is_mover(t) and not t.is_moving]
+        self._transient = (
+            _return_cells(
+                pose,
+                scan,
+                moving_returns(pose, scan.angles, scan.ranges, maybe),
+                self.map.spec.resolution,
+            )  # fmt: skip
+            if maybe
+            else []
+        )
         changed = self.map.update(
             pose, scan.angles, scan.ranges, scan.range_max, scan.range_min, flags
         )
@@ -120,11 +148,11 @@ class Navigator:
 
     @staticmethod
     def unmapped(tracks) -> list:
-        """The tracks the map does not hold (movers and fast compact ones not yet confirmed):
-        with the map's boxes, the mirror's whole world. Static tracks are left out: the map
-        holds what they saw, cell by cell, where a fitted shape can be far off (a box fitted
-        to an L of two walls fills the corner between them)."""
-        return [t for t in tracks if is_mover(t)]
+        """The tracks the mirror takes beside the map's boxes: the confirmed movers. Static
+        tracks are left out, the map holds what they saw cell by cell, where a fitted shape can
+        be far off; fast tracks not yet confirmed come as the cells of their returns (in
+        :attr:`NavStep.boxes`)."""
+        return [t for t in tracks if t.is_moving]
 
     def step(self, pos: tuple[float, float], now: float) -> NavStep:
         """The subgoal, path and mirror boxes for a robot at ``pos`` [m] at time ``now`` [s]."""
@@ -138,7 +166,8 @@ class Navigator:
             subgoal, progress = self.goal, math.dist(pos, self.goal)
         else:
             subgoal, progress = self._far_enough(here, ps.subgoal), self.remaining(pos)
-        self.last = NavStep(subgoal, ps.path, ps.replanned, progress, tuple(self.boxes(pos)))
+        boxes = tuple(self.boxes(pos)) + tuple(self._transient)
+        self.last = NavStep(subgoal, ps.path, ps.replanned, progress, boxes)
         return self.last
 
     def _far_enough(self, pos: tuple[float, float], subgoal: tuple[float, float]):
