@@ -163,16 +163,3 @@ def test_a_walker_that_stops_in_the_way_is_not_waited_for_beyond_the_timeout(pre
     assert Mode.WAITING in _modes(rep)
     assert max(_waits(rep)) <= st.wait.timeout_s + 0.2  # halted, retrained or went round it
     assert rep.waiting_time_s <= rep.waits * (st.wait.timeout_s + 0.2)
-
-
-def test_a_walker_coming_at_the_robot_is_stood_still_for_not_retrained_against():
-    check, waiter = SafetyCheck(), Waiter()
-    # 1.6 m ahead, walking straight at the robot at 0.8 m/s: no hold or back-off keeps the floor
-    twin = _twin_with(moving=[(4.6, 4.0, -0.8, 0.0)])
-    verdict = check.check(twin.core, Straight(), 0.0, 0.1)
-    assert verdict.risk is not None
-    decision = waiter.judge(twin, verdict, Straight(), 0.0, 0.1)
-    assert decision.wait and decision.twist == (0.0, 0.0)
-    assert "coming at the robot" in decision.reason
-    late = waiter.judge(twin, verdict, Straight(), waiter.settings.timeout_s + 0.1, 0.1)
-    assert not late.wait  # the timeout still bounds it

@@ -9,13 +9,10 @@ answer is to let them pass (as Nav2's collision monitor stops and resumes when i
   with the movers removed is safe, and so is the clearance there (a static risk never waits);
 * holding still is safe: a zero-velocity rollout with the movers advancing at their tracked
   velocities keeps the look-ahead's clearance floor over ``hold_horizon_s`` (3 s, twice the
-  look-ahead's: the movers' predicted paths must clear the robot's within a few seconds) -- or,
-  where it does not (a walker passing close to where the robot stopped), backing off slowly
-  does: the robot yields, straight back at ``yield_speeds``, each tried under the same look-ahead
-  as the policy's action. Where neither does (a walker coming at the robot), the robot stands
-  still all the same: a halt would stand still too, and a retraining against a walker that will
-  reach the robot wherever it goes has nothing to learn (in the suite's crossing worlds such
-  retrainings ran out of budget and needed the operator);
+  look-ahead's: the movers' predicted paths must clear the robot's within a few seconds; a
+  walker coming straight at the robot does not, and halts it at once) -- or, where it does not
+  (a walker passing close to where the robot stopped), backing off slowly does: the robot yields,
+  straight back at ``yield_speeds``, each tried under the same look-ahead as the policy's action;
 * the wait has lasted less than ``timeout_s``, and the mover that causes it still moves (a
   tracked speed of at least ``stopped_speed``: one that stands in the way will not clear it).
 
@@ -102,15 +99,12 @@ class Waiter:
             return WaitDecision(False, "a mover stopped in the way")
         hold = max(self.safety.horizon_s, s.hold_horizon_s)
         twist = self._safe_hold(twin.core, max(steps, int(round(hold / dt))))
-        coming = twist is None
-        if coming:  # a mover coming at the robot: nothing the robot does keeps the floor, and a
-            twist = (0.0, 0.0)  # halt stands still too; retraining against it has nothing to learn
+        if twist is None:
+            return WaitDecision(False, "holding still is not safe either")
         if self.since is None:
             self.since, self._length = now, 0.0
             self.waits += 1
         how = "waiting" if twist[0] == 0.0 else f"yielding (backing off at {-twist[0]:g} m/s)"
-        if coming:
-            how = "standing still (a mover is coming at the robot)"
         return WaitDecision(True, f"{how} for a mover to pass ({verdict.risk})", twist)
 
     # -- the checks ------------------------------------------------------------------------------
