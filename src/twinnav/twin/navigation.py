@@ -127,16 +127,10 @@ class Navigator:
         # end whose seen part slides looks fast, and its fitted box overshoots the wall); the
         # mirror gets them this cycle as the cells they fell in
         maybe = [(t.x, t.y, t.radius) for t in tracks if is_mover(t) and not t.is_moving]
-        self._transient = (
-            _return_cells(
-                pose,
-                scan,
-                moving_returns(pose, scan.angles, scan.ranges, maybe),
-                self.map.spec.resolution,
-            )  # fmt: skip
-            if maybe
-            else []
-        )
+        self._transient = []
+        if maybe:
+            seen = moving_returns(pose, scan.angles, scan.ranges, maybe)
+            self._transient = _return_cells(pose, scan, seen, self.map.spec.resolution)
         changed = self.map.update(
             pose, scan.angles, scan.ranges, scan.range_max, scan.range_min, flags
         )
