@@ -48,8 +48,6 @@ HUSKY_SETTINGS = dataclasses.replace(
     SHIPPED_SETTINGS, nav={**SHIPPED_SETTINGS.nav, **HUSKY_DRIVE_TRAIN}
 )
 
-RECIPES = ("paper", "shipped", "husky")
-
 
 def shipped_td3_config() -> TD3Config:
     return TD3Config(

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 
 from twinnav.cli import values as v
+from twinnav.envs.config import DRIVE_TRAINS
 from twinnav.robots.robot_sim import add_arguments as robot_sim_arguments
 from twinnav.robots.ros2.setup import add_ros2_arguments
 
@@ -33,7 +34,7 @@ def _planner(s, default: str = PRODUCT_PLANNER) -> None:
 
 def _drive_train(s) -> None:
     s.add_argument(
-        "--drive-train", choices=("model", "husky", "none"), default="model",
+        "--drive-train", choices=DRIVE_TRAINS, default="model",
         help="the twin's model of the robot's wheels: model (default) as the policy was trained, "
         "husky the Husky A200's lag, ramps and latency, none instant (docs/REALITY.md)",
     )  # fmt: skip

@@ -15,7 +15,6 @@ HUSKY_DRIVE_TRAIN = {
     "max_angular_accel": 1.0,
     "command_latency": 0.05,
 }
-DRIVE_TRAIN_FIELDS = tuple(HUSKY_DRIVE_TRAIN)
 # What the twin's robot model may be: the policy's training assumption, the Husky's, or none
 DRIVE_TRAINS = ("model", "husky", "none")
 
