@@ -174,7 +174,7 @@ def test_the_mirror_takes_confirmed_movers_and_the_returns_of_unconfirmed_fast_t
     assert nav.step((3.0, 7.5), now=1.0).boxes == ()  # gone with the next sweep
 
 
-def test_with_a_planner_the_twin_sees_a_corner_as_the_map_holds_it(tmp_path):
+def test_with_a_planner_the_twin_sees_a_corner_as_the_map_holds_it():
     from twinnav.robots.simulated import SimulatedRobot
     from twinnav.sim.scenario import parse_scenario
     from twinnav.twin.runtime import TwinRuntime, TwinSettings
