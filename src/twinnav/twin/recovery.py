@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twinnav.envs.core import NavCore
-from twinnav.twin.safety import ClearanceFloor
+from twinnav.twin.safety import lookahead
 from twinnav.types import Risk
 
 RECOVERIES = ("spin", "none")
@@ -52,9 +52,13 @@ class RecoverySettings:
 class Recovery:
     """Decides each cycle whether the robot turns on the spot instead of halting."""
 
-    def __init__(self, settings: RecoverySettings | None = None, margin: float = 0.1):
+    def __init__(
+        self, settings: RecoverySettings | None = None, margin: float = 0.1,
+        escape_band: float = 0.15,
+    ):  # fmt: skip
         self.settings = settings or RecoverySettings()
         self.margin = margin  # [m] beyond the collision distance, as the look-ahead keeps
+        self.escape_band = escape_band  # [m] as the look-ahead's (SafetySettings)
         self.turning = False
         self.steps = 0  # turning steps taken this mission
         self._stopping = False  # the last answer was STOP_FIRST
@@ -89,19 +93,8 @@ class Recovery:
         return np.asarray(action, dtype=np.float64)
 
     def _safe(self, core: NavCore, action: np.ndarray) -> bool:
-        """The turn held over the horizon collides nowhere and comes no closer to anything."""
+        """The turn held over the horizon passes the safety check's look-ahead: no collision,
+        never closer to anything than the robot is (from inside the escape band: no closer)."""
         steps = max(1, int(round(self.settings.horizon_s / core.config.dt)))
-        start = float(core.clearance[0])
-        floor = ClearanceFloor(start, core.config.collision_distance + self.margin)
-        snap = core.snapshot(0)
-        distance = core.config.collision_distance
-        core.set_collision_distance(min(distance, start - 0.02))
-        try:
-            for _ in range(steps):
-                _, _, _, _, collided, _ = core.step(action.reshape(1, 2))
-                if collided[0] or not floor.ok(float(core.clearance[0])):
-                    return False
-            return True
-        finally:
-            core.restore(0, snap)
-            core.set_collision_distance(distance)
+        turn = action.reshape(1, 2)
+        return lookahead(core, lambda obs: turn, steps, self.margin, self.escape_band).risk is None

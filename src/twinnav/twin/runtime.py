@@ -174,7 +174,7 @@ class TwinRuntime:
         if st.recovery not in RECOVERIES:
             raise ValueError(f"recovery must be one of {RECOVERIES}, got {st.recovery!r}")
         self.recovery = (  # the spin recovery (with a planner only: it turns towards the path)
-            Recovery(st.turn, st.safety.margin)
+            Recovery(st.turn, st.safety.margin, st.safety.escape_band)
             if self.navigator is not None and st.recovery == "spin"
             else None
         )
