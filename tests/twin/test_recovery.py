@@ -111,7 +111,9 @@ def test_a_robot_rolling_at_a_wall_is_stopped_before_it_turns(shipped_model):
 
     pre = load_pretrained(str(shipped_model))
     world = suite_world("doorway", 8, seed=0)
-    st = TwinSettings(planner="astar", max_steps=150, max_retrainings=1)
+    # the twin's robot on the policy's instant wheels: its look-ahead misses the ramp (with the
+    # physical robot's drive train, the default, the twin sees it coming and never gets there)
+    st = TwinSettings(planner="astar", max_steps=150, max_retrainings=1, drive_train="model")
     rep = run_mission(world, "td3dt", pre, seed=0, reality="default", settings=st)
     assert rep.physical_collisions == 0 and rep.min_clearance_m >= 0.7, rep.summary()
     stops = [t for t in rep.transitions if "stopping to turn on the spot" in str(t.reason)]

@@ -366,7 +366,7 @@ def test_walkers_are_still_mirrored_as_moving():
     assert any(movers[:20]) and sum(m > 0 for m in movers) >= 80
 
 
-@pytest.mark.parametrize("which", ["model", "husky", "none"])
+@pytest.mark.parametrize("which", ["robot", "model", "husky", "none"])
 def test_the_twins_robot_drives_on_the_drive_train_it_is_told(which):
     from twinnav.envs.config import HUSKY_DRIVE_TRAIN
 
@@ -386,6 +386,24 @@ def test_the_twins_robot_drives_on_the_drive_train_it_is_told(which):
     turned = float(core.poses[0, 2]) - yaw
     assert turned == pytest.approx(0.5) if which == "none" else 0.05 < turned < 0.25
     assert rt.nav is trained  # the policy's own observation and action mapping are unchanged
+
+
+@pytest.mark.parametrize("profile", ["ideal", "default", "harsh"])
+def test_by_default_the_twins_robot_has_the_physical_robots_drive_train(profile):
+    from twinnav.robots.reality import load_profile
+
+    sc = load_scenario("test-close")
+    robot = SimulatedRobot(sc, profile, seed=0)
+    rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, FixedPolicy(1.0, 1.0), TwinSettings(),
+                     buffers=(None, None, None))  # fmt: skip
+    cfg, p = rt.twin.core.config, load_profile(profile)
+    assert cfg.actuator_tau == p.actuator_tau
+    assert cfg.has_drive_train == (profile != "ideal")
+    if profile != "ideal":
+        assert cfg.max_linear_accel == p.max_linear_accel
+        assert cfg.max_angular_accel == p.max_angular_accel
+    # NavCore models a latency under one step: the harsh profile's 0.15 s is held at 0.09 s
+    assert cfg.command_latency == pytest.approx(min(p.command_latency, 0.9 * cfg.dt))
 
 
 def test_an_unknown_drive_train_is_refused():

@@ -220,6 +220,23 @@ def test_circle_and_box_flip_keeps_one_track_and_majority_kind():
     assert tracks[0].radius == pytest.approx(0.15, abs=1e-6)
 
 
+def test_a_walker_whose_fit_flips_kind_keeps_its_velocity_and_stays_a_mover():
+    """A walker fitted as a circle, then (seen closer) as a small box: the kind change restarts
+    the track's position, not its motion, so it never reads as standing still."""
+    tracker = Tracker()
+    vx = -0.5
+    flipped = []
+    for i in range(40):
+        x = 9.0 + vx * i * DT
+        det = circle_det(x, 5.0, 0.25) if i < 20 else box_det(x, 5.0, 0.35, 0.35, 0.0)
+        (track,) = tracker.update([det], i * DT)
+        if i >= 20:
+            flipped.append(track)
+    assert flipped[-1].kind == "box"  # the majority did flip
+    assert all(t.is_moving for t in flipped)
+    assert all(t.vx == pytest.approx(vx, abs=0.15) for t in flipped)
+
+
 def test_face_on_box_then_l_view_takes_the_measured_depth():
     tracker = Tracker()
     robot = (5.0, 4.0)

@@ -13,7 +13,7 @@ from twinnav.twin.modes import IllegalTransition, ModeMachine
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
 from twinnav.twin.safety import SafetyCheck
-from twinnav.twin.waiting import Waiter
+from twinnav.twin.waiting import Waiter, WaitSettings
 from twinnav.types import Mode, Outcome, Risk
 
 ROBOT, GOAL = (1.5, 4.0, 0.0), (10.5, 4.0)
@@ -100,6 +100,35 @@ def test_a_wait_that_outlasts_its_timeout_ends():
     assert waiter.judge(twin, verdict, Straight(), 0.0, 0.1).wait
     late = waiter.judge(twin, verdict, Straight(), waiter.settings.timeout_s + 0.1, 0.1)
     assert not late.wait and "waited" in late.reason
+
+
+def test_a_walker_coming_straight_at_the_robot_is_sidestepped_where_standing_is_not_safe():
+    check = SafetyCheck()
+    # 3 m ahead on the robot's own line, coming at it: standing still is hit within 5 s
+    twin = _twin_with(moving=[(6.0, 4.0, -0.5, 0.0)])
+    verdict = check.check(twin.core, Straight(), 0.0, 0.1)
+    assert verdict.kind == Risk.PREDICTED_COLLISION
+    stand_only = WaitSettings(yield_speeds=(0.0,), hold_horizon_s=5.0, sidestep_speeds=())
+    decision = Waiter(stand_only).judge(twin, verdict, Straight(), 0.0, 0.1)
+    assert not decision.wait and "not safe" in decision.reason
+    sidestep = WaitSettings(yield_speeds=(0.0,), hold_horizon_s=5.0)
+    decision = Waiter(sidestep).judge(twin, verdict, Straight(), 0.0, 0.1)
+    assert decision.wait and "sidestepping" in decision.reason
+    v, omega = decision.twist
+    assert abs(omega) > 0.5  # it turns out of the walker's line first
+    assert abs(v) < 0.3
+
+
+def test_a_sidestep_is_never_into_a_static_obstacle():
+    check = SafetyCheck()
+    # walls of boxes 1.3 m either side: no room to step out of the walker's line
+    walls = [Box(4.0, 2.7, 6.0, 0.2, 0.0), Box(4.0, 5.3, 6.0, 0.2, 0.0)]
+    twin = _twin_with(boxes=walls, moving=[(6.0, 4.0, -0.5, 0.0)])
+    verdict = check.check(twin.core, Straight(), 0.0, 0.1)
+    sidestep = WaitSettings(yield_speeds=(0.0,), hold_horizon_s=5.0)
+    decision = Waiter(sidestep).judge(twin, verdict, Straight(), 0.0, 0.1)
+    assert not decision.wait and "not safe" in decision.reason  # the same walker in the open
+    # is sidestepped (the test above): here every sidestep's rollout meets a wall
 
 
 def test_a_walker_crossing_in_front_is_waited_for_without_retraining(pre):

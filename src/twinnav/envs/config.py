@@ -15,8 +15,9 @@ HUSKY_DRIVE_TRAIN = {
     "max_angular_accel": 1.0,
     "command_latency": 0.05,
 }
-# What the twin's robot model may be: the policy's training assumption, the Husky's, or none
-DRIVE_TRAINS = ("model", "husky", "none")
+# What the twin's robot model may be: the physical robot's own (as it reports it, else the
+# Husky's), the policy's training assumption, the Husky's, or none
+DRIVE_TRAINS = ("robot", "model", "husky", "none")
 
 
 @dataclass(frozen=True)
@@ -115,12 +116,16 @@ class NavConfig:
         a0 = 2.0 * (v - self.v_min) / (self.v_max - self.v_min) - 1.0
         return np.stack([a0, om / self.omega_max], axis=-1).astype(np.float32)
 
-    def with_drive_train(self, which: str) -> NavConfig:
-        """This config with the drive train ``which`` (DRIVE_TRAINS): ``model`` keeps its own,
-        ``husky`` the Husky A200's, ``none`` wheels that follow the command at once."""
+    def with_drive_train(self, which: str, robots: dict | None = None) -> NavConfig:
+        """This config with the drive train ``which`` (DRIVE_TRAINS): ``robot`` the physical
+        robot's, ``robots`` (its ``actuator_*`` and ``command_latency`` fields; None: the robot
+        does not say, the Husky A200's), ``model`` keeps its own, ``husky`` the Husky A200's,
+        ``none`` wheels that follow the command at once."""
         if which == "model":
             return self
-        if which == "husky":
+        if which == "robot" and robots is not None:
+            return replace(self, **robots)
+        if which in ("husky", "robot"):
             return replace(self, **HUSKY_DRIVE_TRAIN)
         if which == "none":
             return replace(self, actuator_tau=0.0, max_linear_accel=None,

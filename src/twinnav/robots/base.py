@@ -91,6 +91,15 @@ class GroundTruth(Protocol):
 
 
 @runtime_checkable
+class KnownDriveTrain(Protocol):
+    """A robot that says how its wheels follow a command (a simulated robot: its profile's)."""
+
+    def drive_train(self) -> dict:
+        """``actuator_tau`` [s], ``max_linear_accel`` [m/s^2] and ``max_angular_accel``
+        [rad/s^2] (None: no ramp), ``command_latency`` [s], as NavConfig has them."""
+
+
+@runtime_checkable
 class Stepped(Protocol):
     """A robot whose world moves only when asked (a simulation run on its own clock)."""
 

@@ -199,6 +199,22 @@ class GapRobot:
         """E-stop: zero at once, bypassing latency, lag and ramp; commands in flight are dropped."""
         self._drive.halt(self._t)
 
+    def drive_train(self) -> dict:
+        """The profile's drive train in :class:`~twinnav.envs.config.NavConfig`'s fields (for a
+        twin that mirrors this robot's wheels): lag, ramps (None: none) and command latency,
+        the latter at most 0.9 of a step (NavCore models a latency under one step)."""
+        p = self.profile
+
+        def ramp(a: float) -> float | None:
+            return None if math.isinf(a) else float(a)
+
+        return {
+            "actuator_tau": float(p.actuator_tau),
+            "max_linear_accel": ramp(p.max_linear_accel),
+            "max_angular_accel": ramp(p.max_angular_accel),
+            "command_latency": min(float(p.command_latency), 0.9 * self.config.dt),
+        }
+
     @property
     def watchdog_trips(self) -> int:
         """How often the watchdog zeroed a stale command."""

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from twinnav.envs.config import DRIVE_TRAINS, NavConfig
-from twinnav.robots.base import GroundTruth, Odometry, Robot, Scan, Stepped
+from twinnav.robots.base import GroundTruth, KnownDriveTrain, Odometry, Robot, Scan, Stepped
 from twinnav.twin.freespace import free_space_probe
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
@@ -52,9 +52,10 @@ class TwinSettings:
     realtime: bool = False  # pace cycles by the wall clock (a real robot); sim robots advance
     localize: bool = True  # twin methods correct odometry drift against the known walls
     planner: str = "none"  # "astar": twin methods drive to subgoals on a remembered map
-    # the twin's model of the robot's wheels (NavConfig.with_drive_train): "model" as the
-    # policy was trained, "husky" the Husky A200's lag, ramps and latency, "none" instant
-    drive_train: str = "model"
+    # the twin's model of the robot's wheels (NavConfig.with_drive_train): "robot" the physical
+    # robot's own (a simulated robot's profile; else the Husky's), "model" as the policy was
+    # trained, "husky" the Husky A200's lag, ramps and latency, "none" instant
+    drive_train: str = "robot"
     # with a planner: "spin" turns on the spot towards the path where the policy's own action
     # is a static risk and the subgoal lies behind (twinnav.twin.recovery); "none" halts at once
     recovery: str = "spin"
@@ -161,7 +162,9 @@ class TwinRuntime:
         self.goal = (float(goal[0]), float(goal[1]))
         self.width, self.height = float(width), float(height)
         # the mirrored robot (look-ahead, retraining, validation) drives on this drive train
-        self.twin = VirtualTwin(width, height, self.goal, self.nav.with_drive_train(st.drive_train))
+        wheels = robot.drive_train() if isinstance(robot, KnownDriveTrain) else None
+        twin_nav = self.nav.with_drive_train(st.drive_train, wheels)
+        self.twin = VirtualTwin(width, height, self.goal, twin_nav)
         self.navigator = (  # the remembered map and the planner (twin methods only)
             Navigator(
                 width, height, self.goal, self.nav.collision_distance, st.safety.retrain_clearance
@@ -198,6 +201,7 @@ class TwinRuntime:
         self.last_scan: Scan | None = None
         self.last_odom: Odometry | None = None
         self.command = (0.0, 0.0)
+        self._braked = False  # e-stopped for movers no hold could avoid: judged once more
         self.estopped: str | None = None  # reason, while an emergency stop holds the robot
         self._robot_lock = threading.RLock()  # the robot is driven by one thread at a time
         self.retrain_status: dict | None = None  # latest retraining progress (for displays)
@@ -281,8 +285,8 @@ class TwinRuntime:
         self.modes.to(Mode.HALTED, self.clock, reason)
 
     def _hold(self, reason: str, twist: tuple[float, float]) -> None:
-        """WAITING: zero velocity (or a slow back-off the look-ahead passed) while a mover
-        passes; the policy's look-ahead is re-checked every cycle."""
+        """WAITING: zero velocity (or a back-off or sidestep the look-ahead passed) while a
+        mover passes; the policy's look-ahead is re-checked every cycle."""
         v, om = twist
         if v == 0.0 and om == 0.0:
             self.robot.stop()
@@ -293,8 +297,7 @@ class TwinRuntime:
         self.prev_action = self.nav.twist_to_action(v, om).astype(np.float64)
         if self.modes.mode != Mode.WAITING:
             self.modes.to(Mode.WAITING, self.clock, reason)
-            self._event(Mode.WAITING, f"{reason}: holding still (at most "
-                                      f"{self.settings.wait.timeout_s:g} s)")  # fmt: skip
+            self._event(Mode.WAITING, f"{reason} (at most {self.settings.wait.timeout_s:g} s)")
 
     def _cycle(self):
         if self.estopped is not None:
@@ -354,10 +357,15 @@ class TwinRuntime:
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt,
                                     progress=self._progress())  # fmt: skip
         self.last_verdict = verdict
+        waiting = self.modes.mode == Mode.WAITING
+        if verdict.risk is None and waiting and not self.waiter.clear(self.twin, self._policy, dt):
+            verdict.risk = "a mover is still in the way"  # the wait goes on (Waiter.clear)
+            verdict.kind = Risk.PREDICTED_COLLISION
         if verdict.risk is None:
+            self._braked = False
             if self.recovery is not None:
                 self.recovery.stop()
-            if self.modes.mode == Mode.WAITING:
+            if waiting:
                 waited = self.waiter.end(self.clock, resolved=True)
                 self.modes.to(Mode.AUTONOMOUS, self.clock, f"the way is clear after {waited:.1f} s")
                 self._event(Mode.AUTONOMOUS, f"the way is clear after waiting {waited:.1f} s: "
@@ -369,7 +377,15 @@ class TwinRuntime:
             return self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
         wait = self.waiter.judge(self.twin, verdict, self._policy, self.clock, dt)
         if wait.wait:
+            self._braked = False
             return self._hold(wait.reason, wait.twist)
+        if wait.unsafe_hold and not self._braked:
+            # only movers at risk, and no hold keeps the floor from the present speed: the
+            # e-stop now, and the judgement again from standstill (with a fresh estimate of the
+            # movers' paths) before anything is retrained
+            self._braked = True
+            self._halt(f"{verdict.risk}: stopping for a mover")
+            return None
         turn = self._turn(verdict, nav)
         if isinstance(turn, str):  # STOP_FIRST: the e-stop now, the turn from standstill next
             self._halt(f"{verdict.risk}: stopping to turn on the spot")

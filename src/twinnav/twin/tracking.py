@@ -11,7 +11,8 @@ keeps one track per physical obstacle:
   velocity estimate averages the centre noise away instead of differencing it. Centres that are
   biased by construction count for less: a detection of the other kind (a round obstacle fitted
   as a box) is a noisier measurement, a partly occluded one only keeps a confirmed track alive,
-  and a track whose kind flips restarts its filter rather than read the model change as motion;
+  and a track whose kind flips restarts its position (keeping its velocity) rather than read
+  the model change as motion;
 * **geometry**: exponentially smoothed; a box's yaw is aligned to the track's modulo the box
   symmetry (pi, and pi/2 with length and width swapped) before smoothing; a box axis the scan did
   not measure (a face seen alone) keeps the track's extent, and the detection's centre is moved
@@ -118,9 +119,11 @@ class Tracker:
                 t.kind_votes = max(-cfg.kind_memory, min(cfg.kind_memory, votes))
                 if t.kind != kind:
                     # The centres so far belong to the other model (a box's centre sits behind
-                    # its face, a circle's behind its arc): restart the filter on this detection
-                    # rather than read the jump between the two as velocity.
-                    t.restart(zx, zy, cfg)
+                    # its face, a circle's behind its arc): restart the position on this
+                    # detection rather than read the jump between the two as velocity; the
+                    # velocity the same-model centres measured stays (a walker fitted now as a
+                    # box, now as a circle, must not stop being a mover at each flip).
+                    t.restart(zx, zy, cfg, keep_velocity=True)
                 else:
                     t.correct(zx, zy, meas_var if d.kind == kind else mismatch_var)
                 t.update_geometry(d, cfg.geometry_alpha)

@@ -215,12 +215,16 @@ class TrackState:
     def kind(self) -> Literal["circle", "box"]:
         return "box" if self.kind_votes > 0 else "circle"
 
-    def restart(self, x: float, y: float, cfg: TrackerConfig) -> None:
-        """Reset the filter to a position [m] with the prior velocity (0 +- initial_speed_sigma)."""
+    def restart(self, x: float, y: float, cfg: TrackerConfig, keep_velocity: bool = False) -> None:
+        """Reset the filter to a position [m] with the prior velocity (0 +- initial_speed_sigma),
+        or (``keep_velocity``) with the velocity estimated so far: a change of model moves the
+        centre, not the obstacle's motion, which the earlier centres measured consistently."""
         self.x, self.y = x, y
-        self.vx = self.vy = 0.0
         self.p00 = cfg.measurement_sigma**2
         self.p01 = 0.0
+        if keep_velocity:
+            return
+        self.vx = self.vy = 0.0
         self.p11 = cfg.initial_speed_sigma**2
 
     def predict(self, stamp: float, accel_var: float) -> None:

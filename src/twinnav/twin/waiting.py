@@ -10,19 +10,25 @@ answer is to let them pass (as Nav2's collision monitor stops and resumes when i
 * holding still is safe: a zero-velocity rollout with the movers advancing at their tracked
   velocities keeps the look-ahead's clearance floor over ``hold_horizon_s`` (3 s, twice the
   look-ahead's: the movers' predicted paths must clear the robot's within a few seconds; a
-  walker coming straight at the robot does not, and halts it at once) -- or, where it does not
-  (a walker passing close to where the robot stopped), backing off slowly does: the robot yields,
-  straight back at ``yield_speeds``, each tried under the same look-ahead as the policy's action;
+  walker coming straight at the robot does not) -- or, where it does not, yielding does: first
+  a **sidestep** out of the mover's way (a walker coming at the robot): steering to a heading
+  square to the mover's line, on the side the robot is already on first, then the other side,
+  then straight away from it, at ``sidestep_speeds`` (forwards or backwards, whichever needs
+  the smaller turn); then backing off straight at ``yield_speeds`` (a walker passing close to
+  where the robot stopped, with no room to the sides). Each is a closed-loop rollout under the
+  same look-ahead, and the first that keeps the floor is held for this cycle (the choice is
+  made afresh every cycle);
 * the wait has lasted less than ``timeout_s``, and the mover that causes it still moves (a
   tracked speed of at least ``stopped_speed``: one that stands in the way will not clear it).
 
 The runtime re-checks the policy's look-ahead every cycle while WAITING and resumes AUTONOMOUS
-the first time it is safe; when :meth:`Waiter.judge` says no more, it halts and retrains. The
+the first time it is safe over the hold horizon too (:meth:`Waiter.clear`); when :meth:`Waiter.judge` says no more, it halts and retrains. The
 waiting time counts apart from the travel time in the mission report.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +49,7 @@ class WaitSettings:
     reach_m: float = 0.3  # [m] beyond the clearance threshold: a mover this near the way causes
     hold_horizon_s: float = 3.0  # [s] a hold must keep the floor this long (>= the look-ahead)
     yield_speeds: tuple[float, ...] = (0.0, -0.2, -0.4)  # [m/s] holds tried in turn (0: stand)
+    sidestep_speeds: tuple[float, ...] = (0.5, 1.0)  # [m/s] out of a mover's way ((): never)
 
 
 @dataclass(frozen=True)
@@ -50,6 +57,7 @@ class WaitDecision:
     wait: bool
     reason: str  # why it waits, or why it may not (in words, for the mode change and the log)
     twist: tuple[float, float] = (0.0, 0.0)  # (v [m/s], omega [rad/s]) held while waiting
+    unsafe_hold: bool = False  # only movers cause it, but no hold keeps the floor from here
 
 
 class Waiter:
@@ -82,6 +90,14 @@ class Waiter:
         self.resolved += int(resolved)
         return length
 
+    def clear(self, twin, policy, dt: float) -> bool:
+        """May a wait end (the policy's look-ahead is safe)? Only if the policy's own rollout
+        keeps the floor over ``hold_horizon_s`` too: a robot that stepped aside for a walker
+        coming at it must not drive back into its way the moment the walker is 1.5 s off."""
+        sf = self.safety
+        steps = max(1, int(round(max(sf.horizon_s, self.settings.hold_horizon_s) / dt)))
+        return lookahead(twin.core, policy, steps, sf.margin, sf.escape_band).risk is None
+
     def judge(self, twin, verdict: Verdict, policy, now: float, dt: float) -> WaitDecision:
         """May the robot hold still for this risk (``verdict`` of the policy's look-ahead)?"""
         s = self.settings
@@ -98,13 +114,13 @@ class Waiter:
         if causes and all(m.speed < s.stopped_speed for m in causes):
             return WaitDecision(False, "a mover stopped in the way")
         hold = max(self.safety.horizon_s, s.hold_horizon_s)
-        twist = self._safe_hold(twin.core, max(steps, int(round(hold / dt))))
-        if twist is None:
-            return WaitDecision(False, "holding still is not safe either")
+        found = self._safe_hold(twin.core, max(steps, int(round(hold / dt))), causes)
+        if found is None:
+            return WaitDecision(False, "holding still is not safe either", unsafe_hold=True)
+        how, twist = found
         if self.since is None:
             self.since, self._length = now, 0.0
             self.waits += 1
-        how = "waiting" if twist[0] == 0.0 else f"yielding (backing off at {-twist[0]:g} m/s)"
         return WaitDecision(True, f"{how} for a mover to pass ({verdict.risk})", twist)
 
     # -- the checks ------------------------------------------------------------------------------
@@ -118,14 +134,45 @@ class Waiter:
         sf = self.safety
         return lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is None
 
-    def _safe_hold(self, core: NavCore, steps: int) -> tuple[float, float] | None:
-        """The first of the holds whose rollout keeps the floor, as a twist; None if none."""
+    def _safe_hold(self, core: NavCore, steps: int, causes: list):
+        """The first hold whose rollout keeps the floor: (what it is, in words; its twist now),
+        or None if none does."""
         sf = self.safety
-        for v in self.settings.yield_speeds:
-            v = max(float(v), core.config.v_min)
-            if lookahead(core, _constant(core, v), steps, sf.margin, sf.escape_band).risk is None:
-                return (v, 0.0)
+        for how, policy in self._holds(core, causes):
+            saved = core.wheels[0].copy(), core.prev_action[0].copy()
+            if how == "waiting":  # standing is the e-stop (TwinRuntime._hold): the wheels and
+                core.set_wheels(0, 0.0, 0.0)  # the command in flight are zero at once
+                core.prev_action[0] = policy(core.obs[0])
+            try:
+                safe = lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is None
+            finally:
+                core.wheels[0], core.prev_action[0] = saved
+            if safe:
+                v, om = core.config.action_to_twist(np.asarray(policy(core.obs[0])))
+                return how, (float(v), float(om))
         return None
+
+    def _holds(self, core: NavCore, causes: list):
+        """The holds in the order they are tried: standing; then sidesteps square to each
+        causing mover's line (nearest mover first) and straight away from it, so a walker coming
+        at the robot is let past rather than merely put off; then backing off slowly (a walker
+        passing close to where the robot stopped, where no sidestep is free)."""
+        cfg = core.config
+        backs = [max(float(v), cfg.v_min) for v in self.settings.yield_speeds]
+        for v in (v for v in backs if v == 0.0):
+            yield "waiting", _constant(core, v)
+        x, y = (float(a) for a in core.poses[0, :2])
+        for m in sorted(causes, key=lambda m: math.hypot(m.x - x, m.y - y)):
+            ux, uy = _direction(m)
+            side = 1.0 if ux * (y - m.y) - uy * (x - m.x) >= 0.0 else -1.0  # robot left of it?
+            away = math.atan2(y - m.y, x - m.x)
+            base = math.atan2(uy, ux)
+            for heading in (base + side * math.pi / 2, base - side * math.pi / 2, away):
+                for speed in self.settings.sidestep_speeds:
+                    yield (f"yielding (sidestepping towards {math.degrees(wrap(heading)):.0f} "
+                           f"deg at {speed:g} m/s)"), _steer(core, heading, speed)  # fmt: skip
+        for v in (v for v in backs if v != 0.0):
+            yield f"yielding (backing off at {-v:g} m/s)", _constant(core, v)
 
     def _static_world(self, twin) -> NavCore:
         src = twin.core
@@ -158,6 +205,36 @@ class Waiter:
             if d < reach:
                 out.append(m)
         return out
+
+
+def _direction(m) -> tuple[float, float]:
+    """A mirrored mover's unit direction of travel (its first leg); (1, 0) if it has none."""
+    (ax, ay), (bx, by) = m.waypoints[0], m.waypoints[-1]
+    n = math.hypot(bx - ax, by - ay)
+    return ((bx - ax) / n, (by - ay) / n) if n > 1e-9 else (1.0, 0.0)
+
+
+def _steer(core: NavCore, heading: float, speed: float):
+    """A policy that steers world 0's robot to ``heading`` [rad] and drives along it at
+    ``speed`` [m/s], backwards where that needs the smaller turn (turning on the spot first)."""
+    cfg = core.config
+
+    def policy(obs):
+        err = wrap(heading - float(core.poses[0, 2]))
+        sign = 1.0
+        if abs(err) > math.pi / 2:  # the heading lies behind: drive backwards along it
+            err, sign = wrap(err + math.pi), -1.0
+        omega = max(-cfg.omega_max, min(cfg.omega_max, 2.0 * err))
+        v = speed * max(0.0, math.cos(err)) ** 4
+        v = min(v, cfg.v_max) if sign > 0 else max(-v, cfg.v_min)
+        return np.asarray(cfg.twist_to_action(v, omega), dtype=np.float64)
+
+    return policy
+
+
+def wrap(a: float) -> float:
+    """An angle [rad] wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _constant(core: NavCore, v: float):
