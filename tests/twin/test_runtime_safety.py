@@ -389,13 +389,13 @@ def test_the_twins_robot_drives_on_the_drive_train_it_is_told(which):
 
 
 @pytest.mark.parametrize("profile", ["ideal", "default", "harsh"])
-def test_by_default_the_twins_robot_has_the_physical_robots_drive_train(profile):
+def test_by_default_the_planner_twins_robot_has_the_physical_robots_drive_train(profile):
     from twinnav.robots.reality import load_profile
 
     sc = load_scenario("test-close")
     robot = SimulatedRobot(sc, profile, seed=0)
-    rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, FixedPolicy(1.0, 1.0), TwinSettings(),
-                     buffers=(None, None, None))  # fmt: skip
+    rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, FixedPolicy(1.0, 1.0),
+                     TwinSettings(planner="astar"), buffers=(None, None, None))  # fmt: skip
     cfg, p = rt.twin.core.config, load_profile(profile)
     assert cfg.actuator_tau == p.actuator_tau
     assert cfg.has_drive_train == (profile != "ideal")
@@ -404,6 +404,15 @@ def test_by_default_the_twins_robot_has_the_physical_robots_drive_train(profile)
         assert cfg.max_angular_accel == p.max_angular_accel
     # NavCore models a latency under one step: the harsh profile's 0.15 s is held at 0.09 s
     assert cfg.command_latency == pytest.approx(min(p.command_latency, 0.9 * cfg.dt))
+
+
+def test_by_default_the_paper_twin_without_a_planner_keeps_the_models_drive_train():
+    sc = load_scenario("test-close")
+    robot = SimulatedRobot(sc, "default", seed=0)
+    rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, FixedPolicy(1.0, 1.0), TwinSettings(),
+                     buffers=(None, None, None))  # fmt: skip
+    assert rt.twin.core.config == rt.nav  # the shipped model's: instant wheels
+    assert not rt.twin.core.config.has_drive_train
 
 
 def test_an_unknown_drive_train_is_refused():

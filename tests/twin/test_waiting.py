@@ -17,6 +17,7 @@ from twinnav.twin.waiting import Waiter, WaitSettings
 from twinnav.types import Mode, Outcome, Risk
 
 ROBOT, GOAL = (1.5, 4.0, 0.0), (10.5, 4.0)
+HUSKY = NavConfig().with_drive_train("husky")  # a twin that models the Husky's ramps
 
 
 def _scene(name: str, walker: MovingCircle, obstacles=()) -> Scenario:
@@ -49,7 +50,7 @@ def test_waiting_lies_between_autonomous_and_halted():
         m.to(Mode.WAITING, 10.0, "not from retraining")
 
 
-def _twin_with(circles=(), boxes=(), moving=(), pose=(3.0, 4.0, 0.0)) -> VirtualTwin:
+def _twin_with(circles=(), boxes=(), moving=(), pose=(3.0, 4.0, 0.0), nav=None) -> VirtualTwin:
     class T:  # a track as the tracker hands it to the mirror
         def __init__(self, **kw):
             self.__dict__.update(kw)
@@ -59,7 +60,7 @@ def _twin_with(circles=(), boxes=(), moving=(), pose=(3.0, 4.0, 0.0)) -> Virtual
                  is_moving=False, radius=0.5) for b in boxes]  # fmt: skip
     tracks += [T(x=x, y=y, vx=vx, vy=vy, radius=0.3, kind="circle", is_moving=True)
                for x, y, vx, vy in moving]  # fmt: skip
-    twin = VirtualTwin(12.0, 8.0, GOAL, NavConfig())
+    twin = VirtualTwin(12.0, 8.0, GOAL, nav or NavConfig())
     twin.mirror(tracks, Odometry(0.0, *pose, 0.0, 0.0))
     return twin
 
@@ -104,8 +105,8 @@ def test_a_wait_that_outlasts_its_timeout_ends():
 
 def test_a_walker_coming_straight_at_the_robot_is_sidestepped_where_standing_is_not_safe():
     check = SafetyCheck()
-    # 3 m ahead on the robot's own line, coming at it: standing still is hit within 5 s
-    twin = _twin_with(moving=[(6.0, 4.0, -0.5, 0.0)])
+    # 2.6 m ahead on the robot's own line, coming at it: standing still is hit within 5 s
+    twin = _twin_with(moving=[(5.6, 4.0, -0.5, 0.0)], nav=HUSKY)
     verdict = check.check(twin.core, Straight(), 0.0, 0.1)
     assert verdict.kind == Risk.PREDICTED_COLLISION
     stand_only = WaitSettings(yield_speeds=(0.0,), hold_horizon_s=5.0, sidestep_speeds=())
@@ -117,13 +118,18 @@ def test_a_walker_coming_straight_at_the_robot_is_sidestepped_where_standing_is_
     v, omega = decision.twist
     assert abs(omega) > 0.5  # it turns out of the walker's line first
     assert abs(v) < 0.3
+    # a twin on instant wheels cannot predict how the ramped robot gets into a sidestep
+    instant = _twin_with(moving=[(5.6, 4.0, -0.5, 0.0)])
+    verdict = check.check(instant.core, Straight(), 0.0, 0.1)
+    decision = Waiter(sidestep).judge(instant, verdict, Straight(), 0.0, 0.1)
+    assert not decision.wait and decision.unsafe_hold
 
 
 def test_a_sidestep_is_never_into_a_static_obstacle():
     check = SafetyCheck()
     # walls of boxes 1.3 m either side: no room to step out of the walker's line
     walls = [Box(4.0, 2.7, 6.0, 0.2, 0.0), Box(4.0, 5.3, 6.0, 0.2, 0.0)]
-    twin = _twin_with(boxes=walls, moving=[(6.0, 4.0, -0.5, 0.0)])
+    twin = _twin_with(boxes=walls, moving=[(5.6, 4.0, -0.5, 0.0)], nav=HUSKY)
     verdict = check.check(twin.core, Straight(), 0.0, 0.1)
     sidestep = WaitSettings(yield_speeds=(0.0,), hold_horizon_s=5.0)
     decision = Waiter(sidestep).judge(twin, verdict, Straight(), 0.0, 0.1)
@@ -131,14 +137,19 @@ def test_a_sidestep_is_never_into_a_static_obstacle():
     # is sidestepped (the test above): here every sidestep's rollout meets a wall
 
 
-def test_a_walker_crossing_in_front_is_waited_for_without_retraining(pre):
+@pytest.mark.parametrize("planner", ["astar", "none"])
+def test_a_walker_crossing_in_front_is_waited_for_without_retraining(pre, planner):
     from twinnav.experiments.missions import run_mission
 
-    rep = run_mission(_scene("crossing", CROSSING), "td3dt", pre, reality="default", seed=0)
+    rep = run_mission(_scene("crossing", CROSSING), "td3dt", pre, reality="default", seed=0,
+                      settings=TwinSettings(planner=planner))  # fmt: skip
     assert rep.outcome == Outcome.SUCCESS
     assert rep.physical_collisions == 0
     assert Mode.WAITING in _modes(rep)
-    assert rep.retrainings == []  # the wait resolved itself
+    if planner == "astar":  # the twin models the Husky's ramps: it yields from speed
+        assert rep.retrainings == []  # the wait resolved itself
+    else:  # the paper's twin on instant wheels: from speed only the e-stop, then retraining
+        assert all(r["success"] for r in rep.retrainings)
     assert rep.waiting_time_s > 0.0
     assert rep.mission_time_s >= rep.travel_time_s + rep.waiting_time_s - 1e-9
     assert "waiting" in rep.summary()
@@ -166,7 +177,7 @@ def test_a_wait_that_does_not_resolve_in_time_halts_and_retrains(pre):
     from twinnav.twin.waiting import WaitSettings
 
     # the walker needs about 1.6 s to pass: a 0.5 s timeout runs out first
-    st = TwinSettings(wait=WaitSettings(timeout_s=0.5), max_retrainings=1,
+    st = TwinSettings(wait=WaitSettings(timeout_s=0.5), max_retrainings=1, planner="astar",
                       retrain=RetrainSettings(max_updates=40, worlds=2))  # fmt: skip
     rep = run_mission(_scene("crossing", CROSSING), "td3dt", pre, reality="default", seed=0,
                       settings=st)  # fmt: skip

@@ -34,10 +34,11 @@ def _planner(s, default: str = PRODUCT_PLANNER) -> None:
 
 def _drive_train(s) -> None:
     s.add_argument(
-        "--drive-train", choices=DRIVE_TRAINS, default="robot",
-        help="the twin's model of the robot's wheels: robot (default) the physical robot's own "
-        "(a simulated robot's reality profile, else the Husky's), model as the policy was "
-        "trained, husky the Husky A200's lag, ramps and latency, none instant (docs/REALITY.md)",
+        "--drive-train", choices=DRIVE_TRAINS, default="auto",
+        help="the twin's model of the robot's wheels: robot the physical robot's own (a "
+        "simulated robot's reality profile, else the Husky's), model as the policy was trained, "
+        "husky the Husky A200's lag, ramps and latency, none instant; auto (default): robot "
+        "with a planner, model without (docs/REALITY.md)",
     )  # fmt: skip
 
 

@@ -17,7 +17,7 @@ HUSKY_DRIVE_TRAIN = {
 }
 # What the twin's robot model may be: the physical robot's own (as it reports it, else the
 # Husky's), the policy's training assumption, the Husky's, or none
-DRIVE_TRAINS = ("robot", "model", "husky", "none")
+DRIVE_TRAINS = ("auto", "robot", "model", "husky", "none")
 
 
 @dataclass(frozen=True)
@@ -121,7 +121,7 @@ class NavConfig:
         robot's, ``robots`` (its ``actuator_*`` and ``command_latency`` fields; None: the robot
         does not say, the Husky A200's), ``model`` keeps its own, ``husky`` the Husky A200's,
         ``none`` wheels that follow the command at once."""
-        if which == "model":
+        if which in ("model", "auto"):  # "auto" is resolved by the twin (TwinSettings)
             return self
         if which == "robot" and robots is not None:
             return replace(self, **robots)

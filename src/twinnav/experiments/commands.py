@@ -287,7 +287,7 @@ def _planner(args) -> str:
 def _settings(args):
     seconds = getattr(args, "retrain_seconds", None)
     retrain = RetrainSettings(max_seconds=seconds) if seconds else RetrainSettings()
-    drive = getattr(args, "drive_train", "robot")
+    drive = getattr(args, "drive_train", "auto")
     return TwinSettings(retrain=retrain, planner=_planner(args), drive_train=drive)
 
 

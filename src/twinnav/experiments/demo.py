@@ -43,7 +43,7 @@ def run(
     force: bool = False,
     retrain: RetrainSettings | None = None,
     planner: str = "none",
-    drive_train: str = "robot",
+    drive_train: str = "auto",
 ) -> dict:
     """The demo mission into ``out``; a folder that holds a demo already needs ``force``.
 
@@ -138,6 +138,6 @@ def main(args) -> int:
         retrain_seconds=args.retrain_seconds,
         force=getattr(args, "force", False),
         planner=getattr(args, "planner", "none"),
-        drive_train=getattr(args, "drive_train", "robot"),
+        drive_train=getattr(args, "drive_train", "auto"),
     )
     return 0

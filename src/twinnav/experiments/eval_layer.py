@@ -82,7 +82,7 @@ def mission_task(inputs: dict, workdir) -> dict:
         settings=TwinSettings(
             retrain=retrain,
             planner=inputs["planner"],
-            drive_train=inputs.get("drive_train", "robot"),
+            drive_train=inputs.get("drive_train", "auto"),
         ),  # fmt: skip
         reality=inputs["reality"],
         seed=seed,
@@ -133,7 +133,7 @@ def layer_missions(backend, args, model, scenarios, planner: str) -> list[Missio
                 "reality": args.reality or "default",
                 "robot": args.robot,
                 "planner": planner,
-                "drive_train": getattr(args, "drive_train", "robot"),
+                "drive_train": getattr(args, "drive_train", "auto"),
                 "retrain_seconds": getattr(args, "retrain_seconds", None),
             },
         )  # fmt: skip

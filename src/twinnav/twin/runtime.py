@@ -54,8 +54,9 @@ class TwinSettings:
     planner: str = "none"  # "astar": twin methods drive to subgoals on a remembered map
     # the twin's model of the robot's wheels (NavConfig.with_drive_train): "robot" the physical
     # robot's own (a simulated robot's profile; else the Husky's), "model" as the policy was
-    # trained, "husky" the Husky A200's lag, ramps and latency, "none" instant
-    drive_train: str = "robot"
+    # trained, "husky" the Husky A200's lag, ramps and latency, "none" instant; "auto" (the
+    # default, measured best): the robot's with a planner, the model's without (the paper's twin)
+    drive_train: str = "auto"
     # with a planner: "spin" turns on the spot towards the path where the policy's own action
     # is a static risk and the subgoal lies behind (twinnav.twin.recovery); "none" halts at once
     recovery: str = "spin"
@@ -163,7 +164,10 @@ class TwinRuntime:
         self.width, self.height = float(width), float(height)
         # the mirrored robot (look-ahead, retraining, validation) drives on this drive train
         wheels = robot.drive_train() if isinstance(robot, KnownDriveTrain) else None
-        twin_nav = self.nav.with_drive_train(st.drive_train, wheels)
+        drive = st.drive_train
+        if drive == "auto":
+            drive = "robot" if st.planner == "astar" and st.method != "td3" else "model"
+        twin_nav = self.nav.with_drive_train(drive, wheels)
         self.twin = VirtualTwin(width, height, self.goal, twin_nav)
         self.navigator = (  # the remembered map and the planner (twin methods only)
             Navigator(
@@ -357,32 +361,24 @@ class TwinRuntime:
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt,
                                     progress=self._progress())  # fmt: skip
         self.last_verdict = verdict
-        waiting = self.modes.mode == Mode.WAITING
-        if verdict.risk is None and waiting and not self.waiter.clear(self.twin, self._policy, dt):
-            verdict.risk = "a mover is still in the way"  # the wait goes on (Waiter.clear)
-            verdict.kind = Risk.PREDICTED_COLLISION
+        if verdict.risk is None and self.modes.mode == Mode.WAITING:
+            if not self.waiter.clear(self.twin, self._policy, dt):
+                # safe for the look-ahead, not yet over the hold horizon: the wait goes on
+                # where a hold still keeps the floor, else the policy drives (the check passed)
+                near = Verdict("a mover is still in the way", verdict.path,
+                               verdict.predicted_min_clearance, False, Risk.PREDICTED_COLLISION)
+                wait = self.waiter.judge(self.twin, near, self._policy, self.clock, dt)
+                if wait.wait:
+                    return self._hold(wait.reason, wait.twist)
         if verdict.risk is None:
-            self._braked = False
-            if self.recovery is not None:
-                self.recovery.stop()
-            if waiting:
-                waited = self.waiter.end(self.clock, resolved=True)
-                self.modes.to(Mode.AUTONOMOUS, self.clock, f"the way is clear after {waited:.1f} s")
-                self._event(Mode.AUTONOMOUS, f"the way is clear after waiting {waited:.1f} s: "
-                                             "resuming, no retraining")  # fmt: skip
-                self.safety.reset_progress(self.clock, self.twin.goal_distance)
-            elif self.modes.mode == Mode.HALTED:
-                self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
-                self.safety.reset_progress(self.clock, self._progress())
-            return self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
+            return self._resume()
         wait = self.waiter.judge(self.twin, verdict, self._policy, self.clock, dt)
         if wait.wait:
-            self._braked = False
             return self._hold(wait.reason, wait.twist)
-        if wait.unsafe_hold and not self._braked:
-            # only movers at risk, and no hold keeps the floor from the present speed: the
-            # e-stop now, and the judgement again from standstill (with a fresh estimate of the
-            # movers' paths) before anything is retrained
+        if wait.unsafe_hold and not self._braked and self.twin.core.config.has_drive_train:
+            # only movers at risk, and no hold keeps the floor from the present speed (which a
+            # twin with a drive train models): the e-stop now, and the judgement again from
+            # standstill (with a fresh estimate of the movers' paths) before any retraining
             self._braked = True
             self._halt(f"{verdict.risk}: stopping for a mover")
             return None
@@ -402,6 +398,22 @@ class TwinRuntime:
         if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
             return Outcome.OPERATOR_NEEDED
         return _Retrain(reason)
+
+    def _resume(self) -> Outcome | None:
+        """The check passed: AUTONOMOUS (from a wait or a halt) and the policy's action."""
+        self._braked = False
+        if self.recovery is not None:
+            self.recovery.stop()
+        if self.modes.mode == Mode.WAITING:
+            waited = self.waiter.end(self.clock, resolved=True)
+            self.modes.to(Mode.AUTONOMOUS, self.clock, f"the way is clear after {waited:.1f} s")
+            self._event(Mode.AUTONOMOUS, f"the way is clear after waiting {waited:.1f} s: "
+                                         "resuming, no retraining")  # fmt: skip
+            self.safety.reset_progress(self.clock, self.twin.goal_distance)
+        elif self.modes.mode == Mode.HALTED:
+            self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
+            self.safety.reset_progress(self.clock, self._progress())
+        return self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
 
     def _turn(self, verdict: Verdict, nav) -> np.ndarray | str | None:
         """The spin recovery's action for this risk (None: halt as usual); said when it begins."""

@@ -11,8 +11,8 @@ keeps one track per physical obstacle:
   velocity estimate averages the centre noise away instead of differencing it. Centres that are
   biased by construction count for less: a detection of the other kind (a round obstacle fitted
   as a box) is a noisier measurement, a partly occluded one only keeps a confirmed track alive,
-  and a track whose kind flips restarts its position (keeping its velocity) rather than read
-  the model change as motion;
+  and a track whose kind flips restarts its filter (a verified mover keeps its velocity) rather
+  than read the model change as motion;
 * **geometry**: exponentially smoothed; a box's yaw is aligned to the track's modulo the box
   symmetry (pi, and pi/2 with length and width swapped) before smoothing; a box axis the scan did
   not measure (a face seen alone) keeps the track's extent, and the detection's centre is moved
@@ -61,6 +61,11 @@ class Tracker:
         self._stamp = 0.0  # [s] latest valid stamp
         self._probed = False  # a free-space probe was given: motion must be verified
         self._probes: dict[float, FreeSpace] = {}  # [s] -> probe of that scan, history_time long
+
+    def _verified_mover(self, t, stamp: float) -> bool:
+        """A track that moves by its own state and (where probes are given) by free space."""
+        recent = stamp - t.verified_at <= self.config.verify_time
+        return t.kinematic_moving(self.config) and (recent or not self._probed)
 
     def reset(self) -> None:
         """Forget all tracks (ids keep increasing)."""
@@ -121,9 +126,9 @@ class Tracker:
                     # The centres so far belong to the other model (a box's centre sits behind
                     # its face, a circle's behind its arc): restart the position on this
                     # detection rather than read the jump between the two as velocity; the
-                    # velocity the same-model centres measured stays (a walker fitted now as a
-                    # box, now as a circle, must not stop being a mover at each flip).
-                    t.restart(zx, zy, cfg, keep_velocity=True)
+                    # velocity of a verified mover stays (a walker fitted now as a box, now as
+                    # a circle, must not stop being a mover at each flip).
+                    t.restart(zx, zy, cfg, keep_velocity=self._verified_mover(t, stamp))
                 else:
                     t.correct(zx, zy, meas_var if d.kind == kind else mismatch_var)
                 t.update_geometry(d, cfg.geometry_alpha)

@@ -17,12 +17,15 @@ answer is to let them pass (as Nav2's collision monitor stops and resumes when i
   the smaller turn); then backing off straight at ``yield_speeds`` (a walker passing close to
   where the robot stopped, with no room to the sides). Each is a closed-loop rollout under the
   same look-ahead, and the first that keeps the floor is held for this cycle (the choice is
-  made afresh every cycle);
+  made afresh every cycle). A twin on instant wheels (no drive train, the paper's twin without a
+  planner) cannot predict how a ramped robot brakes, turns and rolls into a yield: it offers no
+  sidestep, and backs off only from standstill (a rolling robot gets the e-stop alone);
 * the wait has lasted less than ``timeout_s``, and the mover that causes it still moves (a
   tracked speed of at least ``stopped_speed``: one that stands in the way will not clear it).
 
 The runtime re-checks the policy's look-ahead every cycle while WAITING and resumes AUTONOMOUS
-the first time it is safe over the hold horizon too (:meth:`Waiter.clear`); when :meth:`Waiter.judge` says no more, it halts and retrains. The
+the first time it is safe over the hold horizon too (:meth:`Waiter.clear`), or safe for the
+look-ahead where no hold keeps the floor any more; when :meth:`Waiter.judge` says no more, it halts and retrains. The
 waiting time counts apart from the travel time in the mission report.
 """
 
@@ -39,6 +42,7 @@ from twinnav.twin.safety import SafetySettings, Verdict, lookahead
 from twinnav.types import Risk
 
 WAITABLE = (Risk.PREDICTED_COLLISION, Risk.CLEARANCE)
+STILL = 0.05  # [m/s] odometry speed under which the robot counts as standing
 
 
 @dataclass
@@ -91,9 +95,12 @@ class Waiter:
         return length
 
     def clear(self, twin, policy, dt: float) -> bool:
-        """May a wait end (the policy's look-ahead is safe)? Only if the policy's own rollout
-        keeps the floor over ``hold_horizon_s`` too: a robot that stepped aside for a walker
-        coming at it must not drive back into its way the moment the walker is 1.5 s off."""
+        """Is the way clear over ``hold_horizon_s`` too (the policy's own rollout keeps the
+        floor that long)? While it is not, and a hold still keeps the floor, the wait goes on:
+        a robot that stepped aside for a walker coming at it must not drive back into its way
+        the moment the walker is 1.5 s off."""
+        if not twin.core.config.has_drive_train:
+            return True  # the paper's twin (instant wheels) never sidesteps: nothing to undo
         sf = self.safety
         steps = max(1, int(round(max(sf.horizon_s, self.settings.hold_horizon_s) / dt)))
         return lookahead(twin.core, policy, steps, sf.margin, sf.escape_band).risk is None
@@ -161,6 +168,16 @@ class Waiter:
         backs = [max(float(v), cfg.v_min) for v in self.settings.yield_speeds]
         for v in (v for v in backs if v == 0.0):
             yield "waiting", _constant(core, v)
+        if not cfg.has_drive_train and abs(float(core.wheels[0, 0])) > STILL:
+            return  # instant wheels in the twin: a rolling robot gets the e-stop alone
+        if cfg.has_drive_train:  # a twin on instant wheels cannot tell how a ramped robot
+            yield from self._sidesteps(core, causes)  # turns and rolls into a sidestep
+        for v in (v for v in backs if v != 0.0):
+            yield f"yielding (backing off at {-v:g} m/s)", _constant(core, v)
+
+    def _sidesteps(self, core: NavCore, causes: list):
+        """Sidesteps square to each causing mover's line (nearest first), on the side the
+        robot is on, then the other, then straight away from the mover."""
         x, y = (float(a) for a in core.poses[0, :2])
         for m in sorted(causes, key=lambda m: math.hypot(m.x - x, m.y - y)):
             ux, uy = _direction(m)
@@ -171,8 +188,6 @@ class Waiter:
                 for speed in self.settings.sidestep_speeds:
                     yield (f"yielding (sidestepping towards {math.degrees(wrap(heading)):.0f} "
                            f"deg at {speed:g} m/s)"), _steer(core, heading, speed)  # fmt: skip
-        for v in (v for v in backs if v != 0.0):
-            yield f"yielding (backing off at {-v:g} m/s)", _constant(core, v)
 
     def _static_world(self, twin) -> NavCore:
         src = twin.core
