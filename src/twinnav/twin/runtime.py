@@ -366,7 +366,8 @@ class TwinRuntime:
                 # safe for the look-ahead, not yet over the hold horizon: the wait goes on
                 # where a hold still keeps the floor, else the policy drives (the check passed)
                 near = Verdict("a mover is still in the way", verdict.path,
-                               verdict.predicted_min_clearance, False, Risk.PREDICTED_COLLISION)
+                               verdict.predicted_min_clearance, False,
+                               Risk.PREDICTED_COLLISION)  # fmt: skip
                 wait = self.waiter.judge(self.twin, near, self._policy, self.clock, dt)
                 if wait.wait:
                     return self._hold(wait.reason, wait.twist)

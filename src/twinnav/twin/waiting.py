@@ -25,8 +25,8 @@ answer is to let them pass (as Nav2's collision monitor stops and resumes when i
 
 The runtime re-checks the policy's look-ahead every cycle while WAITING and resumes AUTONOMOUS
 the first time it is safe over the hold horizon too (:meth:`Waiter.clear`), or safe for the
-look-ahead where no hold keeps the floor any more; when :meth:`Waiter.judge` says no more, it halts and retrains. The
-waiting time counts apart from the travel time in the mission report.
+look-ahead where no hold keeps the floor any more; when :meth:`Waiter.judge` says no more, it
+halts and retrains. The waiting time counts apart from the travel time in the mission report.
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twinnav.envs.core import NavCore
+from twinnav.sim.kernels import wrap_angle
 from twinnav.sim.layout import Layout
 from twinnav.twin.safety import SafetySettings, Verdict, lookahead
 from twinnav.types import Risk
@@ -185,9 +186,10 @@ class Waiter:
             away = math.atan2(y - m.y, x - m.x)
             base = math.atan2(uy, ux)
             for heading in (base + side * math.pi / 2, base - side * math.pi / 2, away):
+                deg = math.degrees(wrap_angle(heading))
                 for speed in self.settings.sidestep_speeds:
-                    yield (f"yielding (sidestepping towards {math.degrees(wrap(heading)):.0f} "
-                           f"deg at {speed:g} m/s)"), _steer(core, heading, speed)  # fmt: skip
+                    how = f"yielding (sidestepping towards {deg:.0f} deg at {speed:g} m/s)"
+                    yield how, _steer(core, heading, speed)
 
     def _static_world(self, twin) -> NavCore:
         src = twin.core
@@ -235,21 +237,16 @@ def _steer(core: NavCore, heading: float, speed: float):
     cfg = core.config
 
     def policy(obs):
-        err = wrap(heading - float(core.poses[0, 2]))
+        err = wrap_angle(heading - float(core.poses[0, 2]))
         sign = 1.0
         if abs(err) > math.pi / 2:  # the heading lies behind: drive backwards along it
-            err, sign = wrap(err + math.pi), -1.0
+            err, sign = wrap_angle(err + math.pi), -1.0
         omega = max(-cfg.omega_max, min(cfg.omega_max, 2.0 * err))
         v = speed * max(0.0, math.cos(err)) ** 4
         v = min(v, cfg.v_max) if sign > 0 else max(-v, cfg.v_min)
         return np.asarray(cfg.twist_to_action(v, omega), dtype=np.float64)
 
     return policy
-
-
-def wrap(a: float) -> float:
-    """An angle [rad] wrapped to [-pi, pi)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _constant(core: NavCore, v: float):
