@@ -112,6 +112,7 @@ def test_a_walker_coming_straight_at_the_robot_is_sidestepped_where_standing_is_
     stand_only = WaitSettings(yield_speeds=(0.0,), hold_horizon_s=5.0, sidestep_speeds=())
     decision = Waiter(stand_only).judge(twin, verdict, Straight(), 0.0, 0.1)
     assert not decision.wait and "not safe" in decision.reason
+    assert decision.unsafe_hold  # a twin on the Husky's ramps: brake, then look again
     sidestep = WaitSettings(yield_speeds=(0.0,), hold_horizon_s=5.0)
     decision = Waiter(sidestep).judge(twin, verdict, Straight(), 0.0, 0.1)
     assert decision.wait and "sidestepping" in decision.reason
@@ -122,7 +123,8 @@ def test_a_walker_coming_straight_at_the_robot_is_sidestepped_where_standing_is_
     instant = _twin_with(moving=[(5.6, 4.0, -0.5, 0.0)])
     verdict = check.check(instant.core, Straight(), 0.0, 0.1)
     decision = Waiter(sidestep).judge(instant, verdict, Straight(), 0.0, 0.1)
-    assert not decision.wait and decision.unsafe_hold
+    assert not decision.wait and "not safe" in decision.reason
+    assert not decision.unsafe_hold  # nor does it brake to look again: it cannot tell either
 
 
 def test_a_sidestep_is_never_into_a_static_obstacle():

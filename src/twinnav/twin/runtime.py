@@ -376,10 +376,10 @@ class TwinRuntime:
         wait = self.waiter.judge(self.twin, verdict, self._policy, self.clock, dt)
         if wait.wait:
             return self._hold(wait.reason, wait.twist)
-        if wait.unsafe_hold and not self._braked and self.twin.core.config.has_drive_train:
-            # only movers at risk, and no hold keeps the floor from the present speed (which a
-            # twin with a drive train models): the e-stop now, and the judgement again from
-            # standstill (with a fresh estimate of the movers' paths) before any retraining
+        if wait.unsafe_hold and not self._braked:
+            # only movers at risk, and no hold keeps the floor from the present speed: the
+            # e-stop now, and the judgement again from standstill (with a fresh estimate of the
+            # movers' paths) before any retraining
             self._braked = True
             self._halt(f"{verdict.risk}: stopping for a mover")
             return None

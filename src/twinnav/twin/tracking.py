@@ -62,11 +62,6 @@ class Tracker:
         self._probed = False  # a free-space probe was given: motion must be verified
         self._probes: dict[float, FreeSpace] = {}  # [s] -> probe of that scan, history_time long
 
-    def _verified_mover(self, t, stamp: float) -> bool:
-        """A track that moves by its own state and (where probes are given) by free space."""
-        recent = stamp - t.verified_at <= self.config.verify_time
-        return t.kinematic_moving(self.config) and (recent or not self._probed)
-
     def reset(self) -> None:
         """Forget all tracks (ids keep increasing)."""
         self._tracks = []
@@ -128,7 +123,7 @@ class Tracker:
                     # detection rather than read the jump between the two as velocity; the
                     # velocity of a verified mover stays (a walker fitted now as a box, now as
                     # a circle, must not stop being a mover at each flip).
-                    t.restart(zx, zy, cfg, keep_velocity=self._verified_mover(t, stamp))
+                    t.restart(zx, zy, cfg, keep_velocity=t.moving(cfg, stamp, self._probed))
                 else:
                     t.correct(zx, zy, meas_var if d.kind == kind else mismatch_var)
                 t.update_geometry(d, cfg.geometry_alpha)

@@ -336,6 +336,15 @@ class TrackState:
         speed = math.hypot(self.vx, self.vy)
         return speed > max(cfg.moving_speed, math.sqrt(max(self.p11, 0.0)))
 
+    def verified(self, cfg: TrackerConfig, now: float, probed: bool) -> bool:
+        """Free space saw it move within ``verify_time`` of ``now`` [s] (``probed``: the tracker
+        has had free-space probes; without them nothing is verified)."""
+        return probed and now - self.verified_at <= cfg.verify_time
+
+    def moving(self, cfg: TrackerConfig, now: float, probed: bool) -> bool:
+        """A mover: by its own state, and by free space where there are probes."""
+        return self.kinematic_moving(cfg) and (self.verified(cfg, now, probed) or not probed)
+
     def verify(
         self, free: FreeSpace, stamp: float, past: dict[float, FreeSpace], cfg: TrackerConfig
     ) -> None:
@@ -411,7 +420,7 @@ class TrackState:
             width = self.width if self.length is not None else length
             yaw = self.yaw
         confirmed = self.hits >= cfg.confirm_hits
-        verified = probed and now - self.verified_at <= cfg.verify_time
+        verified = self.verified(cfg, now, probed)
         return Track(
             id=self.id,
             kind=kind,
@@ -427,7 +436,7 @@ class TrackState:
             hits=self.hits,
             misses=self.misses,
             confirmed=confirmed,
-            is_moving=self.kinematic_moving(cfg) and (verified or not probed),
+            is_moving=self.moving(cfg, now, probed),
             first_seen=self.first_seen,
             last_seen=self.last_seen,
             motion_verified=verified,

@@ -62,7 +62,9 @@ class WaitDecision:
     wait: bool
     reason: str  # why it waits, or why it may not (in words, for the mode change and the log)
     twist: tuple[float, float] = (0.0, 0.0)  # (v [m/s], omega [rad/s]) held while waiting
-    unsafe_hold: bool = False  # only movers cause it, but no hold keeps the floor from here
+    # only movers cause it, and no hold keeps the floor from the present speed as a twin that
+    # models the drive train predicts it (then an e-stop and a second look may still wait)
+    unsafe_hold: bool = False
 
 
 class Waiter:
@@ -123,8 +125,9 @@ class Waiter:
             return WaitDecision(False, "a mover stopped in the way")
         hold = max(self.safety.horizon_s, s.hold_horizon_s)
         found = self._safe_hold(twin.core, max(steps, int(round(hold / dt))), causes)
-        if found is None:
-            return WaitDecision(False, "holding still is not safe either", unsafe_hold=True)
+        if found is None:  # a twin with a drive train saw it from the robot's present speed
+            return WaitDecision(False, "holding still is not safe either",
+                                unsafe_hold=twin.core.config.has_drive_train)  # fmt: skip
         how, twist = found
         if self.since is None:
             self.since, self._length = now, 0.0
@@ -146,10 +149,10 @@ class Waiter:
         """The first hold whose rollout keeps the floor: (what it is, in words; its twist now),
         or None if none does."""
         sf = self.safety
-        for how, policy in self._holds(core, causes):
+        for how, policy, estop in self._holds(core, causes):
             saved = core.wheels[0].copy(), core.prev_action[0].copy()
-            if how == "waiting":  # standing is the e-stop (TwinRuntime._hold): the wheels and
-                core.set_wheels(0, 0.0, 0.0)  # the command in flight are zero at once
+            if estop:  # standing is the e-stop (TwinRuntime._hold): the wheels and the
+                core.set_wheels(0, 0.0, 0.0)  # command in flight are zero at once
                 core.prev_action[0] = policy(core.obs[0])
             try:
                 safe = lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is None
@@ -161,20 +164,21 @@ class Waiter:
         return None
 
     def _holds(self, core: NavCore, causes: list):
-        """The holds in the order they are tried: standing; then sidesteps square to each
-        causing mover's line (nearest mover first) and straight away from it, so a walker coming
-        at the robot is let past rather than merely put off; then backing off slowly (a walker
-        passing close to where the robot stopped, where no sidestep is free)."""
+        """The holds in the order they are tried, each (in words, policy, held as the e-stop):
+        standing; then sidesteps square to each causing mover's line (nearest mover first) and
+        straight away from it, so a walker coming at the robot is let past rather than merely
+        put off; then backing off slowly (a walker passing close to where the robot stopped,
+        where no sidestep is free)."""
         cfg = core.config
         backs = [max(float(v), cfg.v_min) for v in self.settings.yield_speeds]
         for v in (v for v in backs if v == 0.0):
-            yield "waiting", _constant(core, v)
+            yield "waiting", _constant(core, v), True
         if not cfg.has_drive_train and abs(float(core.wheels[0, 0])) > STILL:
             return  # instant wheels in the twin: a rolling robot gets the e-stop alone
         if cfg.has_drive_train:  # a twin on instant wheels cannot tell how a ramped robot
             yield from self._sidesteps(core, causes)  # turns and rolls into a sidestep
         for v in (v for v in backs if v != 0.0):
-            yield f"yielding (backing off at {-v:g} m/s)", _constant(core, v)
+            yield f"yielding (backing off at {-v:g} m/s)", _constant(core, v), False
 
     def _sidesteps(self, core: NavCore, causes: list):
         """Sidesteps square to each causing mover's line (nearest first), on the side the
@@ -189,7 +193,7 @@ class Waiter:
                 deg = math.degrees(wrap_angle(heading))
                 for speed in self.settings.sidestep_speeds:
                     how = f"yielding (sidestepping towards {deg:.0f} deg at {speed:g} m/s)"
-                    yield how, _steer(core, heading, speed)
+                    yield how, _steer(core, heading, speed), False
 
     def _static_world(self, twin) -> NavCore:
         src = twin.core
