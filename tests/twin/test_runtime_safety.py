@@ -104,6 +104,57 @@ def test_stale_scans_halt_the_robot():
     assert result.outcome == "timeout"
 
 
+class DitherPolicy:
+    """Forwards after backwards after forwards: a reactive policy dithering in front of
+    something it will not pass (the previous action is in the observation)."""
+
+    def __init__(self, speed=0.3):
+        cfg = NavConfig()
+        self.ahead, self.back = cfg.twist_to_action(speed, 0.0), cfg.twist_to_action(-speed, 0.0)
+
+    def act(self, obs, noise_sigma=0.0, rng=None):
+        obs = np.asarray(obs, dtype=np.float32)
+        forward = obs[..., -2] < 0.5 * (self.ahead[0] + self.back[0])  # went back last
+        a = np.where(forward[..., None], self.ahead, self.back).astype(np.float32)
+        return a.reshape(obs.shape[:-1] + (2,))
+
+
+def test_a_robot_dithering_on_one_spot_is_halted_as_stalled_long_before_no_progress():
+    rt, robot = runtime(DitherPolicy(), scenario="test-static", max_steps=150)
+    result = rt.run()
+    halts = [t for t in result.transitions if t.target == Mode.HALTED and t.time > 0.0]
+    stall_s = rt.safety.settings.stall_s
+    assert halts and halts[0].reason.startswith("stalled")
+    assert stall_s < halts[0].time <= stall_s + 1.0  # not the 20 s no-progress rule
+    assert result.outcome == "operator-needed" and result.physical_collisions == 0
+
+
+def test_the_stall_rule_spares_a_robot_that_drives_and_one_that_holds_for_a_mover():
+    from twinnav.envs.core import NavCore
+    from twinnav.twin.safety import SafetyCheck
+
+    sc = load_scenario("test-static")
+    core = NavCore([sc], 1, NavConfig())
+    core.reset(0)
+    check = SafetyCheck()
+    policy = FixedPolicy(0.0, 0.0).act
+    x0, y0 = float(core.poses[0, 0]), float(core.poses[0, 1])
+    # driving 0.1 m/s in a slow circle of 0.6 m radius: never 6 s near one spot
+    for k in range(150):
+        t = 0.1 * k
+        core.poses[0, 0] = x0 + 0.6 * np.cos(t / 6.0)
+        core.poses[0, 1] = y0 + 0.6 * np.sin(t / 6.0)
+        v = check.check(core, policy, t, 0.1, progress=10.0 - 0.05 * k)
+        assert v.kind is None, (t, v.risk)
+    core.poses[0, :2] = x0, y0
+    for k in range(150, 300):  # standing still: a hold for a mover restarts the stall clock
+        check.restart_stall()
+        assert check.check(core, policy, 0.1 * k, 0.1, progress=2.0 - 0.01 * k).kind is None
+    risks = [check.check(core, policy, 0.1 * k, 0.1, progress=0.5).risk for k in range(300, 380)]
+    first = next(k for k, r in enumerate(risks) if r is not None)
+    assert risks[first].startswith("stalled") and 0.1 * first >= check.settings.stall_s - 1e-9
+
+
 def test_raw_observation_treats_nan_and_inf_as_no_return():
     from twinnav.robots.base import Odometry, Scan
 
@@ -361,6 +412,7 @@ def test_walkers_are_still_mirrored_as_moving():
 
     stand = FixedPolicy(0.0, 0.0)
     rt, _ = runtime(stand, "test-dynamic", profile="default", max_steps=100, on_cycle=count)
+    rt.safety.settings.stall_s = 0.0  # standing is the point here, not a stall to halt
     rt.run()
     assert len(movers) == 100
     assert any(movers[:20]) and sum(m > 0 for m in movers) >= 80

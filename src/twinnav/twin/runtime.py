@@ -299,6 +299,7 @@ class TwinRuntime:
         self.command = (v, om)
         self.watch.commanded(v)
         self.prev_action = self.nav.twist_to_action(v, om).astype(np.float64)
+        self.safety.restart_stall()  # holding still for a mover is not a stall
         if self.modes.mode != Mode.WAITING:
             self.modes.to(Mode.WAITING, self.clock, reason)
             self._event(Mode.WAITING, f"{reason} (at most {self.settings.wait.timeout_s:g} s)")

@@ -9,7 +9,10 @@ Risk is any of (the paper's, made concrete):
   retraining has validated a way out from there, this rule stays quiet until the clearance has
   risen back above the threshold plus ``rearm_margin``, so the robot can leave the tight spot the
   retraining just solved (the look-ahead still guards every step of it);
-* **no progress**: the goal distance has not shrunk by ``progress_m`` for ``no_progress_s``;
+* **no progress**: the goal distance has not shrunk by ``progress_m`` for ``no_progress_s``, or
+  the robot has *stalled*: it has stayed within ``stall_m`` of one spot for ``stall_s`` (a
+  reactive policy that dithers forwards and backwards in front of an obstacle it will not pass:
+  it makes no progress long before the slower rule notices);
 * **stale data**: no scan or odometry for ``stale_after_s`` (0.3 s).
 
 A twin whose robot is already inside the collision distance of a mirrored obstacle while the
@@ -39,6 +42,8 @@ class SafetySettings:
     rearm_margin: float = 0.2  # [m] hysteresis before the clearance rule fires again
     no_progress_s: float = 20.0  # [s]
     progress_m: float = 0.5  # [m]
+    stall_s: float = 6.0  # [s] within stall_m of one spot this long: stalled (0: off)
+    stall_m: float = 0.5  # [m]
     stale_after_s: float = 0.3  # [s]
     margin: float = 0.1  # [m] look-ahead keeps this much beyond the collision distance
     escape_band: float = 0.15  # [m] this far inside the collision distance the robot may leave
@@ -59,9 +64,16 @@ class SafetyCheck:
         self.clearance_armed = True
         self._best_distance = float("inf")
         self._best_time = 0.0
+        self._anchor: tuple[float, float, float] | None = None  # (time, x, y) of the stall rule
 
     def reset_progress(self, now: float, distance: float) -> None:
         self._best_distance, self._best_time = distance, now
+        self._anchor = None
+
+    def restart_stall(self) -> None:
+        """The stall rule's clock from the next check: the robot holds still on purpose (a
+        wait for a mover), which is not a stall."""
+        self._anchor = None
 
     @property
     def best_distance(self) -> float:
@@ -105,11 +117,28 @@ class SafetyCheck:
             verdict.kind = Risk.CLEARANCE
             return verdict
         if distance < self._best_distance - s.progress_m:
-            self.reset_progress(now, distance)
+            self._best_distance, self._best_time = distance, now
         elif now - self._best_time > s.no_progress_s:
             verdict.risk = f"no progress for {now - self._best_time:.0f} s"
             verdict.kind = Risk.NO_PROGRESS
+            return verdict
+        stalled = self._stalled(now, float(core.poses[0, 0]), float(core.poses[0, 1]))
+        if stalled is not None:
+            verdict.risk = f"stalled: within {s.stall_m:g} m of one spot for {stalled:.0f} s"
+            verdict.kind = Risk.NO_PROGRESS
         return verdict
+
+    def _stalled(self, now: float, x: float, y: float) -> float | None:
+        """[s] how long the robot has stayed within ``stall_m`` of one spot, once that is over
+        ``stall_s``; else None. The spot moves on whenever the robot leaves it."""
+        s = self.settings
+        a = self._anchor
+        if a is None or (x - a[1]) ** 2 + (y - a[2]) ** 2 > s.stall_m**2:
+            self._anchor = (now, x, y)
+            return None
+        if s.stall_s > 0 and now - a[0] > s.stall_s:
+            return now - a[0]
+        return None
 
 
 FLOOR_SLACK = 0.02  # [m] wobble a rollout may show while it follows a contour
