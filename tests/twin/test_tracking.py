@@ -328,6 +328,21 @@ def test_a_long_box_whose_seen_part_slides_is_not_a_moving_obstacle():
     assert out[0].is_moving and seen[0].kind == "box" and seen[0].is_moving
 
 
+def test_a_static_track_out_of_view_stays_where_it_was_last_measured():
+    """The sliding wall stub above goes out of view: its filter's velocity is no motion, and
+    coasting on it would carry the wall on into free space (into a doorway)."""
+    cfg = TrackerConfig()
+    tracker = Tracker(cfg)
+    for i in range(30):
+        seen = 2.0 + 0.05 * i
+        (last,) = tracker.update([box_det(10.0, 1.0 + seen / 2, 0.4, seen, 0.0, faces=1)], i * DT)
+    assert last.speed > cfg.moving_speed and not last.is_moving
+    for k in range(1, cfg.max_misses + 1):
+        (track,) = tracker.update([], (29 + k) * DT)
+        assert track.misses == k and not track.is_moving
+        assert (track.x, track.y) == pytest.approx((last.x, last.y), abs=1e-9)
+
+
 # ---------------------------------------------------------------------- free-space evidence
 
 
@@ -457,6 +472,32 @@ def test_two_walkers_merged_into_one_box_coming_on_are_verified_at_once():
     (track,) = tracks
     assert track.kind == "box" and track.is_moving
     assert plain is not None and probed is not None and probed <= plain + 0.1 <= 0.8
+
+
+def test_a_walker_that_splits_off_a_merged_pair_is_a_mover_from_its_first_scan():
+    """Two walkers seen as one box come on; then one turns aside. The new track of the piece
+    that split off is a verified mover at once (it carries the pair's evidence of motion), not
+    a static obstacle for its first second while it may be walking at the robot."""
+
+    def walkers(t):
+        aside = max(0.0, t - 1.5) * 0.8
+        return [Circle(4.75, 6.0 - 0.6 * t, 0.22), Circle(5.22 + aside, 6.0 - 0.6 * t, 0.22)]
+
+    perception, tracker = Perception(10.0, 10.0), Tracker()
+    rng = np.random.default_rng(0)
+    pose, angles = (5.0, 1.5, 0.5 * math.pi), synth.uniform_angles(180)
+    checked = 0
+    for i in range(35):
+        t = i * DT
+        scan, odom = make_scan(pose, walkers(t), angles=angles, sigma=0.02, rng=rng, stamp=t)
+        tracks = tracker.update(perception.detect(scan, odom), t, free_space_probe(scan, pose))
+        if t < 1.6 - 1e-9:  # apart from here (centres 0.6 m apart)
+            continue
+        for w in walkers(t):  # each walker: a track on it, and a mover
+            near = [tr for tr in tracks if math.hypot(tr.x - w.x, tr.y - w.y) < 0.4]
+            assert near and all(tr.is_moving for tr in near), (t, w, tracks)
+            checked += 1
+    assert checked == 2 * 19
 
 
 def moving_circle_stream(scans: int):

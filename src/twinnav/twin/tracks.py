@@ -135,7 +135,7 @@ class Track:
 
     id: int
     kind: Literal["circle", "box"]
-    x: float  # [m] centre, filtered (predicted while coasting)
+    x: float  # [m] centre, filtered (a mover's predicted while coasting, else as last measured)
     y: float  # [m]
     vx: float  # [m/s]
     vy: float  # [m/s]
@@ -193,6 +193,8 @@ class TrackState:
         "width_measured",
         "history",
         "verified_at",
+        "held_x",
+        "held_y",
     )
 
     def __init__(self, track_id: int, det: DetectedObstacle, stamp: float, cfg: TrackerConfig):
@@ -220,12 +222,27 @@ class TrackState:
         or (``keep_velocity``) with the velocity estimated so far: a change of model moves the
         centre, not the obstacle's motion, which the earlier centres measured consistently."""
         self.x, self.y = x, y
+        self.held_x, self.held_y = x, y
         self.p00 = cfg.measurement_sigma**2
         self.p01 = 0.0
         if keep_velocity:
             return
         self.vx = self.vy = 0.0
         self.p11 = cfg.initial_speed_sigma**2
+
+    def split_from(self, parent: TrackState, cfg: TrackerConfig) -> None:
+        """This new track is a piece of the verified mover ``parent`` (two walkers seen as one
+        blob, now apart): it starts as a settled mover with the parent's velocity, widened to
+        half its speed so the filter soon learns its own, and the parent's evidence of motion.
+        Born static, it would stay so for ``moving_min_hits`` scans -- nearly a second in which
+        a walker coming at the robot is mirrored standing still."""
+        self.vx, self.vy = parent.vx, parent.vy
+        self.p11 = max(parent.p11, (0.5 * math.hypot(parent.vx, parent.vy)) ** 2)
+        self.p01 = 0.0
+        self.hits = max(self.hits, cfg.confirm_hits, cfg.moving_min_hits)
+        self.verified_at = parent.verified_at
+        self.history = deque(parent.history)
+        self.history.append((self.stamp, self.x, self.y))
 
     def predict(self, stamp: float, accel_var: float) -> None:
         """Constant-velocity prediction to ``stamp`` [s] (never backwards)."""
@@ -251,6 +268,7 @@ class TrackState:
         self.y += k0 * iy
         self.vx += k1 * ix
         self.vy += k1 * iy
+        self.held_x, self.held_y = self.x, self.y
         p00, p01, p11 = self.p00, self.p01, self.p11
         self.p00 = (1.0 - k0) * p00
         self.p01 = (1.0 - k0) * p01
@@ -421,11 +439,16 @@ class TrackState:
             yaw = self.yaw
         confirmed = self.hits >= cfg.confirm_hits
         verified = self.verified(cfg, now, probed)
+        moving = self.moving(cfg, now, probed)
+        # A mover coasts on its velocity; anything else stays where it was last measured: an
+        # unverified velocity (a wall end whose seen part slid) must not carry a static
+        # obstacle on into free space -- into a doorway -- while the lidar does not see it.
+        x, y = (self.x, self.y) if moving else (self.held_x, self.held_y)
         return Track(
             id=self.id,
             kind=kind,
-            x=self.x,
-            y=self.y,
+            x=x,
+            y=y,
             vx=self.vx,
             vy=self.vy,
             radius=radius,
@@ -436,7 +459,7 @@ class TrackState:
             hits=self.hits,
             misses=self.misses,
             confirmed=confirmed,
-            is_moving=self.moving(cfg, now, probed),
+            is_moving=moving,
             first_seen=self.first_seen,
             last_seen=self.last_seen,
             motion_verified=verified,
