@@ -467,6 +467,30 @@ def test_by_default_the_paper_twin_without_a_planner_keeps_the_models_drive_trai
     assert not rt.twin.core.config.has_drive_train
 
 
+def test_on_a_drive_train_retraining_starts_from_where_the_e_stop_left_the_robot():
+    """The halt e-stops the robot: the retraining's snapshot has it standing, not rolling on
+    at the speed it had (on ramped wheels no move from there could keep the floor)."""
+    from twinnav.twin.retrain import RetrainResult
+
+    sc = load_scenario("test-static")
+    robot = SimulatedRobot(sc, "default", seed=0)
+    st = TwinSettings(method="td3dt", drive_train="robot", max_steps=200, max_retrainings=1)
+    rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, FixedPolicy(1.0, 0.0), st,
+                     buffers=(None, None, None))  # fmt: skip
+    seen = []
+
+    def retrain(core, **kw):  # records what the retraining would start from
+        seen.append((core.wheels[0].copy(), rt.last_odom.v, core.snapshot(0)["wheels"]))
+        return RetrainResult(False, 0, 0, 0.0, 0, 0, "recorded")
+
+    rt.retrainer.run = retrain
+    result = rt.run()
+    assert result.outcome == "operator-needed" and len(seen) == 1
+    wheels, odom_speed, snapped = seen[0]
+    assert odom_speed > 0.5  # the robot was driving at the halt ...
+    assert np.all(wheels == 0.0) and np.all(snapped == 0.0)  # ... and retrains from standing
+
+
 def test_an_unknown_drive_train_is_refused():
     sc = load_scenario("test-close")
     with pytest.raises(ValueError, match="drive_train"):

@@ -469,6 +469,11 @@ class TwinRuntime:
     def _retrain(self, reason: str) -> Outcome | None:
         t_halt = self.clock
         self.modes.to(Mode.RETRAINING, self.clock, reason)
+        if self.twin.core.config.has_drive_train:
+            # the e-stop left the robot standing where it halted: retraining starts from there,
+            # not from the speed it had (on ramped wheels every move from 1 m/s a few cm from a
+            # wall comes closer: no episode could get past its first step)
+            self.twin.core.set_wheels(0, 0.0, 0.0)
         human = self.human
         if human is not None:
             human.notify({"mode": "RETRAINING", "human_enabled": True, "driver": "human",
