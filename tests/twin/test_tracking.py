@@ -474,30 +474,29 @@ def test_two_walkers_merged_into_one_box_coming_on_are_verified_at_once():
     assert plain is not None and probed is not None and probed <= plain + 0.1 <= 0.8
 
 
-def test_a_walker_that_splits_off_a_merged_pair_is_a_mover_from_its_first_scan():
-    """Two walkers seen as one box come on; then one turns aside. The new track of the piece
-    that split off is a verified mover at once (it carries the pair's evidence of motion), not
-    a static obstacle for its first second while it may be walking at the robot."""
+def test_two_broad_walkers_seen_as_one_box_larger_than_a_person_move_once_verified():
+    """Shoulder to shoulder, two walkers of 0.3 m come out (in most scans) as one box of about
+    0.6 m circumradius, over the 0.5 m a box may have on its own state. With the free-space
+    probe's evidence that box is a mover within 1.2 s; without a probe it stays static."""
 
     def walkers(t):
-        aside = max(0.0, t - 1.5) * 0.8
-        return [Circle(4.75, 6.0 - 0.6 * t, 0.22), Circle(5.22 + aside, 6.0 - 0.6 * t, 0.22)]
+        return [Circle(4.7, 6.5 - 0.7 * t, 0.3), Circle(5.3, 6.5 - 0.7 * t, 0.3)]
 
-    perception, tracker = Perception(10.0, 10.0), Tracker()
+    perception, tracker, plain = Perception(10.0, 10.0), Tracker(), Tracker()
     rng = np.random.default_rng(0)
     pose, angles = (5.0, 1.5, 0.5 * math.pi), synth.uniform_angles(180)
-    checked = 0
-    for i in range(35):
+    limit = TrackerConfig().moving_max_box_radius
+    first = None
+    for i in range(20):
         t = i * DT
         scan, odom = make_scan(pose, walkers(t), angles=angles, sigma=0.02, rng=rng, stamp=t)
-        tracks = tracker.update(perception.detect(scan, odom), t, free_space_probe(scan, pose))
-        if t < 1.6 - 1e-9:  # apart from here (centres 0.6 m apart)
-            continue
-        for w in walkers(t):  # each walker: a track on it, and a mover
-            near = [tr for tr in tracks if math.hypot(tr.x - w.x, tr.y - w.y) < 0.4]
-            assert near and all(tr.is_moving for tr in near), (t, w, tracks)
-            checked += 1
-    assert checked == 2 * 19
+        dets = perception.detect(scan, odom)
+        tracks = tracker.update(dets, t, free_space_probe(scan, pose))
+        assert not any(tr.is_moving for tr in plain.update(dets, t) if tr.radius > limit)
+        big = [tr for tr in tracks if tr.kind == "box" and tr.radius > limit + 0.05]
+        if first is None and any(tr.is_moving for tr in big):
+            first = t
+    assert first is not None and first <= 1.2 + 1e-9
 
 
 def moving_circle_stream(scans: int):

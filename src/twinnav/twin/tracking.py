@@ -12,8 +12,7 @@ keeps one track per physical obstacle:
   biased by construction count for less: a detection of the other kind (a round obstacle fitted
   as a box) is a noisier measurement, a partly occluded one only keeps a confirmed track alive,
   and a track whose kind flips restarts its filter (a verified mover keeps its velocity) rather
-  than read the model change as motion; a new track born inside a verified mover's footprint
-  (two walkers seen as one blob, now apart) is a piece of it and starts as a mover;
+  than read the model change as motion;
 * **geometry**: exponentially smoothed; a box's yaw is aligned to the track's modulo the box
   symmetry (pi, and pi/2 with length and width swapped) before smoothing; a box axis the scan did
   not measure (a face seen alone) keeps the track's extent, and the detection's centre is moved
@@ -147,33 +146,15 @@ class Tracker:
                     or stamp - t.last_seen > cfg.max_coast_time
                 ):
                     continue
-            if free_space is not None and t.kinematic_moving(cfg):
+            if free_space is not None and t.kinematic_moving(cfg, verifiable=True):
                 t.verify(free_space, stamp, self._probes, cfg)
             survivors.append(t)
         for di, d in enumerate(dets):
             if di not in matched_dets:
-                track = TrackState(self._next_id, d, stamp, cfg)
-                parent = self._split_parent(d, stamp)
-                if parent is not None:
-                    track.split_from(parent, cfg)
-                survivors.append(track)
+                survivors.append(TrackState(self._next_id, d, stamp, cfg))
                 self._next_id += 1
         self._tracks = survivors
         return [t.snapshot(cfg, stamp, self._probed) for t in survivors]
-
-    def _split_parent(self, det: DetectedObstacle, stamp: float) -> TrackState | None:
-        """The verified mover whose footprint a new, unoccluded detection lies in (a piece of
-        it split off), or None. Only with free-space probes: a piece must inherit evidence."""
-        if not self._probed or det.occluded:
-            return None
-        best, best_d = None, math.inf
-        for t in self._tracks:
-            if not t.moving(self.config, stamp, True):
-                continue
-            d = math.hypot(det.x - t.x, det.y - t.y)
-            if d <= t.circumradius() + self.config.gate_min and d < best_d:
-                best, best_d = t, d
-        return best
 
     def _remember_probe(self, free_space: FreeSpace, stamp: float) -> None:
         """Keep the probe of the scan at ``stamp`` [s] for ``history_time``: the tracks' past

@@ -82,7 +82,9 @@ class TrackerConfig:
 
     moving_max_box_radius: float = 0.5
     """[m] The same for a box track (circumradius): a person seen as a few returns may be fitted
-    as a small box and must still move; a face longer than about 1 m may not."""
+    as a small box and must still move; a face longer than about 1 m may not. With free-space
+    probes, a box up to ``moving_max_radius`` moves once the probe verifies it (two walkers
+    side by side come out as one box of about 0.55 m): a sliding static face never does."""
 
     moving_min_hits: int = 8
     """Hits before ``is_moving`` may be true: a new track's velocity comes from differencing a
@@ -230,20 +232,6 @@ class TrackState:
         self.vx = self.vy = 0.0
         self.p11 = cfg.initial_speed_sigma**2
 
-    def split_from(self, parent: TrackState, cfg: TrackerConfig) -> None:
-        """This new track is a piece of the verified mover ``parent`` (two walkers seen as one
-        blob, now apart): it starts as a settled mover with the parent's velocity, widened to
-        half its speed so the filter soon learns its own, and the parent's evidence of motion.
-        Born static, it would stay so for ``moving_min_hits`` scans -- nearly a second in which
-        a walker coming at the robot is mirrored standing still."""
-        self.vx, self.vy = parent.vx, parent.vy
-        self.p11 = max(parent.p11, (0.5 * math.hypot(parent.vx, parent.vy)) ** 2)
-        self.p01 = 0.0
-        self.hits = max(self.hits, cfg.confirm_hits, cfg.moving_min_hits)
-        self.verified_at = parent.verified_at
-        self.history = deque(parent.history)
-        self.history.append((self.stamp, self.x, self.y))
-
     def predict(self, stamp: float, accel_var: float) -> None:
         """Constant-velocity prediction to ``stamp`` [s] (never backwards)."""
         dt = stamp - self.stamp
@@ -343,12 +331,16 @@ class TrackState:
         while h and h[0][0] < stamp - history_time:
             h.popleft()
 
-    def kinematic_moving(self, cfg: TrackerConfig) -> bool:
+    def kinematic_moving(self, cfg: TrackerConfig, verifiable: bool = False) -> bool:
         """The motion tests on the track's own state: confirmed, settled (``moving_min_hits``),
         compact, and faster than ``moving_speed`` and its own 1-sigma velocity uncertainty."""
         if self.hits < max(cfg.confirm_hits, cfg.moving_min_hits):
             return False
-        compact = cfg.moving_max_radius if self.kind == "circle" else cfg.moving_max_box_radius
+        # ``verifiable``: free space will be asked too, so a box as large as a moving circle
+        # may move (two walkers side by side make a box of about 0.55 m circumradius); on its
+        # state alone a box must be person-sized
+        box = cfg.moving_max_radius if verifiable else cfg.moving_max_box_radius
+        compact = cfg.moving_max_radius if self.kind == "circle" else box
         if self._radius() > compact:
             return False
         speed = math.hypot(self.vx, self.vy)
@@ -361,7 +353,9 @@ class TrackState:
 
     def moving(self, cfg: TrackerConfig, now: float, probed: bool) -> bool:
         """A mover: by its own state, and by free space where there are probes."""
-        return self.kinematic_moving(cfg) and (self.verified(cfg, now, probed) or not probed)
+        if probed:
+            return self.kinematic_moving(cfg, verifiable=True) and self.verified(cfg, now, probed)
+        return self.kinematic_moving(cfg)
 
     def verify(
         self, free: FreeSpace, stamp: float, past: dict[float, FreeSpace], cfg: TrackerConfig
