@@ -333,12 +333,12 @@ class TrackState:
 
     def kinematic_moving(self, cfg: TrackerConfig, verifiable: bool = False) -> bool:
         """The motion tests on the track's own state: confirmed, settled (``moving_min_hits``),
-        compact, and faster than ``moving_speed`` and its own 1-sigma velocity uncertainty."""
+        compact, and faster than ``moving_speed`` and its own 1-sigma velocity uncertainty.
+        ``verifiable``: free space will be asked as well (so a box may be as large as a moving
+        circle: two walkers side by side make a box of about 0.55 m circumradius); on its
+        state alone a box must be person-sized (``moving_max_box_radius``)."""
         if self.hits < max(cfg.confirm_hits, cfg.moving_min_hits):
             return False
-        # ``verifiable``: free space will be asked too, so a box as large as a moving circle
-        # may move (two walkers side by side make a box of about 0.55 m circumradius); on its
-        # state alone a box must be person-sized
         box = cfg.moving_max_radius if verifiable else cfg.moving_max_box_radius
         compact = cfg.moving_max_radius if self.kind == "circle" else box
         if self._radius() > compact:
