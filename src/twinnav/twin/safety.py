@@ -68,7 +68,7 @@ class SafetyCheck:
 
     def reset_progress(self, now: float, distance: float) -> None:
         self._best_distance, self._best_time = distance, now
-        self._anchor = None
+        self.restart_stall()
 
     def restart_stall(self) -> None:
         """The stall rule's clock from the next check: the robot holds still on purpose (a
