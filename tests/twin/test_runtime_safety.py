@@ -495,3 +495,46 @@ def test_an_unknown_drive_train_is_refused():
     sc = load_scenario("test-close")
     with pytest.raises(ValueError, match="drive_train"):
         TwinRuntime(None, sc.width, sc.height, sc.goal, None, TwinSettings(drive_train="tank"))
+
+
+def test_a_mover_closing_in_lowers_the_floor_but_never_under_its_bottom():
+    from twinnav.twin.safety import ClearanceFloor
+
+    floor = ClearanceFloor(1.2, 0.8, bottom=0.7)
+    assert floor.ok(0.75, pushed=0.06)  # the walker alone came 6 cm closer: the floor gives way
+    assert not floor.ok(0.71)  # the robot itself closing in breaks it (0.74 less the slack)
+    assert not ClearanceFloor(1.2, 0.8, bottom=0.7).ok(0.6, pushed=0.6)  # not under the bottom
+    plain = ClearanceFloor(1.2, 0.8)  # no bottom: nothing gives way
+    assert not plain.ok(0.75, pushed=0.06)
+
+
+def _walker_coming_to(clearance: float):
+    """A robot at (4, 4) facing +x and a walker walking at it at 1 m/s, which turns back where
+    its clearance to the robot is ``clearance`` (1.5 m after it started)."""
+    from twinnav.envs.core import NavCore
+    from twinnav.sim.layout import Layout
+    from twinnav.sim.scenario import MovingCircle, Scenario
+
+    robot, goal = (4.0, 4.0, 0.0), (4.0, 7.5)
+    core = NavCore(Scenario("walker", 12.0, 8.0, robot, goal), 1)
+    end = 4.0 + 0.3 + clearance
+    walker = MovingCircle(0.3, 1.0, end + 1.5, 4.0, ((end + 1.5, 4.0), (end, 4.0)), False)
+    core.reset(0, Layout((), (), (walker,), robot, goal))
+    return core
+
+
+def test_the_look_ahead_does_not_blame_a_standing_robot_for_a_walker_closing_into_the_margin():
+    """The robot answers for its own motion: a walker that comes into the margin (not into the
+    collision distance) of a robot standing still is no risk of the robot's; a robot that
+    drives at it is, and a walker coming into the collision distance is, too."""
+    from twinnav.twin.safety import lookahead
+
+    stand, ahead = FixedPolicy(0.0, 0.0), FixedPolicy(0.5, 0.0)
+    core = _walker_coming_to(0.75)
+    standing = lookahead(core, stand.act, 25, margin=0.1, escape_band=0.15)
+    assert standing.risk is None and 0.7 < standing.predicted_min_clearance < 0.78
+    driving = lookahead(core, ahead.act, 25, margin=0.1, escape_band=0.15)
+    assert driving.risk is not None and driving.risk.startswith("predicted collision")
+    deep = lookahead(_walker_coming_to(0.6), stand.act, 25, margin=0.1, escape_band=0.15)
+    assert deep.risk is not None  # into the collision distance: a collision, whoever moved
+    assert core.clearance[0] == pytest.approx(2.25, abs=1e-6)  # restored

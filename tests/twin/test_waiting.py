@@ -185,8 +185,14 @@ def test_a_wait_that_does_not_resolve_in_time_halts_and_retrains(pre):
                       settings=st)  # fmt: skip
     modes = _modes(rep)
     k = modes.index(Mode.WAITING)
-    assert modes[k + 1] == Mode.HALTED and "waited" in rep.transitions[k + 1].reason
-    assert modes[k + 2] == Mode.RETRAINING and rep.retrainings
+    # the wait may pass through an e-stop ("stopping for a mover") and a sidestep; it ends
+    # when its timeout runs out, in a halt that says so, and the retraining follows
+    ts = rep.transitions
+    end = next(i for i in range(k + 1, len(ts)) if ts[i].target != Mode.WAITING
+               and "stopping for a mover" not in ts[i].reason)  # fmt: skip
+    assert modes[end] == Mode.HALTED and "waited" in ts[end].reason
+    assert ts[end].time - ts[k].time <= 0.5 + 0.3  # the timeout, and a cycle or two
+    assert modes[end + 1] == Mode.RETRAINING and rep.retrainings
     assert rep.physical_collisions == 0
 
 

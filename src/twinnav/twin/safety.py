@@ -163,17 +163,53 @@ class ClearanceFloor:
     """The clearance a rollout must keep: ``limit`` (collision distance plus margin), or, for a
     rollout that starts closer than that, no closer than it has been since -- so a robot that is
     already near an obstacle may drive away from it. ``slack`` absorbs a few mm of wobble while
-    it follows a contour."""
+    it follows a contour.
 
-    def __init__(self, start: float, limit: float, slack: float = FLOOR_SLACK):
+    The robot answers for its own motion: where a moving obstacle alone came closer in a step
+    (``pushed`` [m], see :class:`MoverPush`), the floor gives way by as much, down to
+    ``bottom`` -- a walker closing in on a robot that is driving away breaks no floor, while a
+    robot that drives toward it does.
+    """
+
+    def __init__(
+        self, start: float, limit: float, slack: float = FLOOR_SLACK, bottom: float | None = None
+    ):
         self.limit, self.slack = limit, slack
         self.floor = min(limit, start)
+        self.bottom = self.floor if bottom is None else min(bottom, self.floor)
 
-    def ok(self, clearance: float) -> bool:
+    def ok(self, clearance: float, pushed: float = 0.0) -> bool:
+        if pushed > 0.0:
+            self.floor = max(self.bottom, self.floor - pushed)
         if clearance < self.floor - self.slack:
             return False
         self.floor = min(self.limit, max(self.floor, clearance))
         return True
+
+
+class MoverPush:
+    """How much closer the moving obstacles alone came to each world's robot in one step: the
+    clearance before the step less the clearance the robot would have had, had it stayed where
+    it was. Zero in worlds without movers (and nothing is computed there)."""
+
+    def __init__(self, core: NavCore):
+        self.core = core
+        self.on = bool(np.any(core.world.n_dyn > 0))
+        self._xy = np.zeros((core.n, 2))
+        self._clear = np.zeros(core.n)
+        self._still = np.zeros(core.n)
+
+    def before(self) -> None:
+        if self.on:
+            self._xy[:] = self.core.poses[:, :2]
+            self._clear[:] = self.core.clearance
+
+    def after(self) -> np.ndarray | None:
+        """(N,) [m] the movers' own approach in the step just taken; None without movers."""
+        if not self.on:
+            return None
+        self.core.world.clearance(self._xy, out=self._still)
+        return np.maximum(0.0, self._clear - self._still)
 
 
 def lookahead(
@@ -186,7 +222,10 @@ def lookahead(
     collides only when it comes closer (:func:`collision_threshold`).
     """
     distance = core.config.collision_distance
-    floor = ClearanceFloor(float(core.clearance[0]), distance + margin)
+    push = MoverPush(core)
+    # a mover's own approach may take the margin, never the collision distance
+    bottom = distance if push.on and margin > 0.0 else None
+    floor = ClearanceFloor(float(core.clearance[0]), distance + margin, bottom=bottom)
     threshold = collision_threshold(float(core.clearance[0]), distance, escape_band)
     core.set_collision_distance(distance if threshold is None else threshold)
     snap = core.snapshot(0)
@@ -197,10 +236,13 @@ def lookahead(
     try:
         for k in range(steps):
             action = np.asarray(policy(core.obs[0]), dtype=np.float64).reshape(1, 2)
+            push.before()
             _, _, term, _, collided, got = core.step(action)
+            pushed = push.after()
+            p0 = 0.0 if pushed is None else float(pushed[0])
             path.append((float(core.poses[0, 0]), float(core.poses[0, 1])))
             min_clear = min(min_clear, float(core.clearance[0]))
-            if collided[0] or (margin > 0.0 and not got[0] and not floor.ok(core.clearance[0])):
+            if collided[0] or (margin > 0.0 and not got[0] and not floor.ok(core.clearance[0], p0)):
                 risk = f"predicted collision in {(k + 1) * core.config.dt:.1f} s"
                 break
             if got[0]:
