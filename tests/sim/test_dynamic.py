@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from twinnav.sim.scenario import MovingCircle
 
@@ -69,32 +68,3 @@ def test_moving_obstacle_is_seen_by_the_lidar():
         w.advance(0.1)  # now at (10, 7): straight ahead
     after = w.cast(pose, np.array([0.0]), 10.0)[0, 0]
     assert math.isclose(before, 10.0) and math.isclose(after, 4.5, abs_tol=1e-9)
-
-
-def _fleeing_robot(gap: float, robot_speed: float):
-    """A robot at (6, 4) facing -x driving away at ``robot_speed`` from a walker that follows
-    it at 1 m/s, ``gap`` [m] of clearance between them."""
-    from twinnav.envs.config import NavConfig
-    from twinnav.envs.core import NavCore
-    from twinnav.sim.layout import Layout
-    from twinnav.sim.scenario import Scenario
-
-    robot, goal = (6.0, 4.0, math.pi), (1.0, 4.0)
-    core = NavCore(Scenario("flee", 12.0, 8.0, robot, goal), 1)
-    x0 = 6.0 + 0.3 + gap
-    walker = MovingCircle(0.3, 1.0, x0, 4.0, ((x0, 4.0), (x0 - 4.0, 4.0)), False)
-    core.reset(0, Layout((), (), (walker,), robot, goal))
-    return core, NavConfig().twist_to_action(robot_speed, 0.0)
-
-
-def test_a_robot_keeping_its_distance_from_a_walker_does_not_collide_in_mid_step():
-    """The collision check samples the middle of each step with the movers halfway too: a robot
-    driving away as fast as the walker follows keeps its clearance, and no step collides."""
-    core, away = _fleeing_robot(0.72, 1.0)
-    for _ in range(10):
-        *_, collided, _ = core.step(away[None])
-        assert not collided[0]
-        assert core.clearance[0] == pytest.approx(0.72, abs=1e-6)
-    slower, slow = _fleeing_robot(0.72, 0.5)  # the walker gains 5 cm a step: contact in the 1st
-    hits = [bool(slower.step(slow[None])[4][0]) for _ in range(3)]
-    assert hits[0] and slower.clearance[0] < 0.7

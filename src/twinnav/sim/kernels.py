@@ -379,10 +379,11 @@ def _step_world(i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_s
         v_old = prm[P_VMIN] + (p0 + 1.0) * 0.5 * (prm[P_VMAX] - prm[P_VMIN])
         om_old = min(max(prev_action[i, 1], -1.0), 1.0) * prm[P_WMAX]
         v, om = _drive_train(prm, wheels, i, v_old, om_old, v_cmd, om_cmd)
+    _move_world(i, dt, circles, n_dyn, dyn_first, mode, speed, waypoints, n_wp, target,
+                direction, bounds, vel, prm[P_WANDER], rng_state)  # fmt: skip
     # The clearance is checked at the middle and at the end of the arc: at v_max * dt = 0.1 m a
     # step the sampled points lie within 0.05 m of every point of the arc, so a step that enters
-    # an obstacle is reported as a collision. At the middle the movers are halfway, too: against
-    # where they end the step, a robot backing away from a walker would "collide" at its middle.
+    # an obstacle is reported as a collision.
     x = poses[i, 0]
     y = poses[i, 1]
     th = poses[i, 2]
@@ -390,18 +391,7 @@ def _step_world(i, prm, actions, poses, goals, cos_a, sin_a, sector_of_beam, n_s
     h = arena[i, 1]
     xm, ym, _ = _arc(x, y, th, v, om, 0.5 * dt)
     x2, y2, th2 = _arc(x, y, th, v, om, dt)
-    first = dyn_first[i]
-    nd = n_dyn[i]
-    if nd > 0:
-        before = circles[i, first : first + nd, :2].copy()
-        _move_world(i, dt, circles, n_dyn, dyn_first, mode, speed, waypoints, n_wp, target,
-                    direction, bounds, vel, prm[P_WANDER], rng_state)  # fmt: skip
-        after = circles[i, first : first + nd, :2].copy()
-        circles[i, first : first + nd, :2] = 0.5 * (before + after)
-        cm = _clearance_one(xm, ym, w, h, circles[i], n_circles[i], boxes[i], n_boxes[i])
-        circles[i, first : first + nd, :2] = after
-    else:
-        cm = _clearance_one(xm, ym, w, h, circles[i], n_circles[i], boxes[i], n_boxes[i])
+    cm = _clearance_one(xm, ym, w, h, circles[i], n_circles[i], boxes[i], n_boxes[i])
     poses[i, 0] = x2
     poses[i, 1] = y2
     poses[i, 2] = wrap_angle(th2)
