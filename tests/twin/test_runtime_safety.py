@@ -524,9 +524,9 @@ def _walker_coming_to(clearance: float):
 
 
 def test_the_look_ahead_does_not_blame_a_standing_robot_for_a_walker_closing_into_the_margin():
-    """The robot answers for its own motion: a walker that comes into the margin (not into the
-    collision distance) of a robot standing still is no risk of the robot's; a robot that
-    drives at it is, and a walker coming into the collision distance is, too."""
+    """The robot answers for its own motion: a walker that comes into the outer half of the
+    margin of a robot standing still is no risk of the robot's; a robot that drives at it is,
+    and a walker coming deeper (the inner half is kept against the mirror's error) is, too."""
     from twinnav.twin.safety import lookahead
 
     stand, ahead = FixedPolicy(0.0, 0.0), FixedPolicy(0.5, 0.0)
@@ -535,6 +535,8 @@ def test_the_look_ahead_does_not_blame_a_standing_robot_for_a_walker_closing_int
     assert standing.risk is None and 0.7 < standing.predicted_min_clearance < 0.78
     driving = lookahead(core, ahead.act, 25, margin=0.1, escape_band=0.15)
     assert driving.risk is not None and driving.risk.startswith("predicted collision")
+    deeper = lookahead(_walker_coming_to(0.71), stand.act, 25, margin=0.1, escape_band=0.15)
+    assert deeper.risk is not None  # past half the margin: a risk, whoever moved
     deep = lookahead(_walker_coming_to(0.6), stand.act, 25, margin=0.1, escape_band=0.15)
     assert deep.risk is not None  # into the collision distance: a collision, whoever moved
     assert core.clearance[0] == pytest.approx(2.25, abs=1e-6)  # restored

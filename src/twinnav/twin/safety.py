@@ -223,8 +223,8 @@ def lookahead(
     """
     distance = core.config.collision_distance
     push = MoverPush(core)
-    # a mover's own approach may take the margin, never the collision distance
-    bottom = distance if push.on and margin > 0.0 else None
+    # a mover's own approach may take half the margin, never more
+    bottom = distance + 0.5 * margin if push.on and margin > 0.0 else None
     floor = ClearanceFloor(float(core.clearance[0]), distance + margin, bottom=bottom)
     threshold = collision_threshold(float(core.clearance[0]), distance, escape_band)
     core.set_collision_distance(distance if threshold is None else threshold)
