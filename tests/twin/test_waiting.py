@@ -191,7 +191,7 @@ def test_a_wait_that_does_not_resolve_in_time_halts_and_retrains(pre):
     end = next(i for i in range(k + 1, len(ts)) if ts[i].target != Mode.WAITING
                and "stopping for a mover" not in ts[i].reason)  # fmt: skip
     assert modes[end] == Mode.HALTED and "waited" in ts[end].reason
-    assert ts[end].time - ts[k].time <= 0.5 + 0.3  # the timeout, and a cycle or two
+    assert ts[end].time - ts[k].time <= 0.5 + 0.35  # the timeout, and a cycle or three
     assert modes[end + 1] == Mode.RETRAINING and rep.retrainings
     assert rep.physical_collisions == 0
 

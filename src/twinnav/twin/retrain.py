@@ -20,7 +20,7 @@ import numpy as np
 
 from twinnav.envs.core import NavCore
 from twinnav.twin.course import Course, CourseSettings
-from twinnav.twin.safety import ClearanceFloor, MoverPush, collision_threshold
+from twinnav.twin.safety import ClearanceFloor, MoverPush, collision_threshold, mover_bottom
 from twinnav.types import RetrainEnd
 
 
@@ -447,11 +447,11 @@ class Retrainer:
         return collision_threshold(clearance, config.collision_distance, self.escape_band)
 
     def _bottom(self, push: MoverPush, core: NavCore) -> float | None:
-        """How far a mover's own approach may lower a rollout's floor: by half the margin,
-        as in the look-ahead (None: not at all -- no movers, or no margin to give)."""
+        """How far a mover's own approach may lower a rollout's floor, as in the look-ahead
+        (None: not at all -- no movers, or no margin to give)."""
         if not push.on or self.margin <= 0.0:
             return None
-        return core.config.collision_distance + 0.5 * self.margin
+        return mover_bottom(core.config.collision_distance, self.margin)
 
     def _next_check(self, step_no: int, rollout_steps: int) -> int:
         """The training step at which the next validation is due, after one at ``step_no`` that

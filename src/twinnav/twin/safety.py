@@ -187,6 +187,17 @@ class ClearanceFloor:
         return True
 
 
+MOVER_SHARE = 0.5  # of the margin a mover's own approach may take; the rest stays against the
+# mirror's error, largest for a walker (a tracked velocity, a fitted radius): giving way the
+# whole margin cost a physical graze (docs/PERFORMANCE.md, ninth round)
+
+
+def mover_bottom(distance: float, margin: float) -> float:
+    """[m] How far a mover's own approach may lower a :class:`ClearanceFloor` of the collision
+    ``distance`` plus ``margin``: by ``MOVER_SHARE`` of the margin, never more."""
+    return distance + (1.0 - MOVER_SHARE) * margin
+
+
 class MoverPush:
     """How much closer the moving obstacles alone came to each world's robot in one step: the
     clearance before the step less the clearance the robot would have had, had it stayed where
@@ -223,8 +234,7 @@ def lookahead(
     """
     distance = core.config.collision_distance
     push = MoverPush(core)
-    # a mover's own approach may take half the margin, never more
-    bottom = distance + 0.5 * margin if push.on and margin > 0.0 else None
+    bottom = mover_bottom(distance, margin) if push.on and margin > 0.0 else None
     floor = ClearanceFloor(float(core.clearance[0]), distance + margin, bottom=bottom)
     threshold = collision_threshold(float(core.clearance[0]), distance, escape_band)
     core.set_collision_distance(distance if threshold is None else threshold)
