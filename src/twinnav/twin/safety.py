@@ -224,17 +224,25 @@ class MoverPush:
 
 
 def lookahead(
-    core: NavCore, policy, steps: int, margin: float = 0.0, escape_band: float = 0.0
+    core: NavCore,
+    policy,
+    steps: int,
+    margin: float = 0.0,
+    escape_band: float = 0.0,
+    movers_give_way: bool = True,
 ) -> Verdict:
     """Roll world 0 forward ``steps`` steps with the policy, then restore it exactly.
 
     A step that collides, or breaks the :class:`ClearanceFloor` of the collision distance plus
-    ``margin``, is a risk. From up to ``escape_band`` inside the collision distance a step
-    collides only when it comes closer (:func:`collision_threshold`).
+    ``margin``, is a risk; with ``movers_give_way`` (the default) a mover's own approach may
+    take part of the margin (:func:`mover_bottom`), without it none (a wait's "is the way
+    clear"). From up to ``escape_band`` inside the collision distance a step collides only
+    when it comes closer (:func:`collision_threshold`).
     """
     distance = core.config.collision_distance
     push = MoverPush(core)
-    bottom = mover_bottom(distance, margin) if push.on and margin > 0.0 else None
+    gives = push.on and margin > 0.0 and movers_give_way
+    bottom = mover_bottom(distance, margin) if gives else None
     floor = ClearanceFloor(float(core.clearance[0]), distance + margin, bottom=bottom)
     threshold = collision_threshold(float(core.clearance[0]), distance, escape_band)
     core.set_collision_distance(distance if threshold is None else threshold)

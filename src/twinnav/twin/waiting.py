@@ -101,12 +101,15 @@ class Waiter:
         """Is the way clear over ``hold_horizon_s`` too (the policy's own rollout keeps the
         floor that long)? While it is not, and a hold still keeps the floor, the wait goes on:
         a robot that stepped aside for a walker coming at it must not drive back into its way
-        the moment the walker is 1.5 s off."""
+        the moment the walker is 1.5 s off. "Clear" is strict: no mover may take any of the
+        margin (the look-ahead lets a mover's own approach take half of it)."""
         if not twin.core.config.has_drive_train:
             return True  # the paper's twin (instant wheels) never sidesteps: nothing to undo
         sf = self.safety
         steps = max(1, int(round(max(sf.horizon_s, self.settings.hold_horizon_s) / dt)))
-        return lookahead(twin.core, policy, steps, sf.margin, sf.escape_band).risk is None
+        verdict = lookahead(twin.core, policy, steps, sf.margin, sf.escape_band,
+                            movers_give_way=False)  # fmt: skip
+        return verdict.risk is None
 
     def judge(self, twin, verdict: Verdict, policy, now: float, dt: float) -> WaitDecision:
         """May the robot hold still for this risk (``verdict`` of the policy's look-ahead)?"""
