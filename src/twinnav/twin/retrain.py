@@ -20,7 +20,7 @@ import numpy as np
 
 from twinnav.envs.core import NavCore
 from twinnav.twin.course import Course, CourseSettings
-from twinnav.twin.safety import ClearanceFloor, MoverPush, collision_threshold, mover_bottom
+from twinnav.twin.safety import ClearanceFloor, MoverPush, collision_threshold, rollout_floor
 from twinnav.types import RetrainEnd
 
 
@@ -172,21 +172,19 @@ class Retrainer:
         core.restore(0, snap)
         core.steps[0] = 0
         core.max_steps[0] = self.settings.episode_steps * 2
-        limit = core.config.collision_distance + self.margin
         threshold = self._threshold(float(core.clearance[0]), core.config)
         if threshold is None:
             return False, 0
         keep_floor = self.margin > 0.0 or threshold < core.config.collision_distance
         push = MoverPush(core)
-        floor = ClearanceFloor(float(core.clearance[0]), limit, bottom=self._bottom(push, core))
+        floor = self._floor(core, 0, push)
         core.set_collision_distance(threshold)
         closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
         self.last_rollout = (closest, states)
         for k in range(int(core.max_steps[0])):
             push.before()
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
-            pushed = push.after()
-            p0 = 0.0 if pushed is None else float(pushed[0])
+            p0 = float(push.after()[0])
             if keep_floor and not reached[0] and not floor.ok(float(core.clearance[0]), p0):
                 return False, k + 1
             if term[0] or trunc[0]:
@@ -261,14 +259,11 @@ class Retrainer:
         h = 1 if human is not None else 0
         n = s.worlds + h
         core = NavCore([source.scenarios[0]] * n, n, source.config)
-        for i in range(n):
-            core.restore(i, snap)  # the halt's world, movers and all, before any episode starts
         core.set_collision_distance(threshold)
-        push = MoverPush(core)
-        keep_floor = self.margin > 0.0 or threshold < source.config.collision_distance
         st = EpisodeState(
             source=source, snap=snap, core=core, human=human, t0=t0, vsteps=vsteps,
-            keep_floor=keep_floor, push=push,
+            keep_floor=self.margin > 0.0 or threshold < source.config.collision_distance,
+            push=MoverPush(core),
             budget=s.max_episodes * s.episode_steps, next_check=self._next_check(0, vsteps),
             next_validation=s.validate_every,
             human_left=s.human_steps if h and s.human_episodes > 0 else 0,
@@ -291,11 +286,11 @@ class Retrainer:
         demo = np.zeros(st.n, bool)
         if st.h:
             self._human_turn(st, obs, actions, demo)
-        st.push.before()
+        if st.keep_floor:
+            st.push.before()
         next_obs, reward, term, trunc, collided, reached = core.step(actions)
         if st.keep_floor:
-            pushed = st.push.after()
-            term, collided, reward = self._floor_breaks(st, term, collided, reached, reward, pushed)
+            term, collided, reward = self._floor_breaks(st, term, collided, reached, reward)
         st.sim_time += core.config.dt
         st.returns += reward
         tr = (obs, actions, reward.astype(np.float32), next_obs.copy(), term.astype(np.float32))
@@ -446,12 +441,10 @@ class Retrainer:
         """The collision threshold of rollouts from a state with this clearance (None: none)."""
         return collision_threshold(clearance, config.collision_distance, self.escape_band)
 
-    def _bottom(self, push: MoverPush, core: NavCore) -> float | None:
-        """How far a mover's own approach may lower a rollout's floor, as in the look-ahead
-        (None: not at all -- no movers, or no margin to give)."""
-        if not push.on or self.margin <= 0.0:
-            return None
-        return mover_bottom(core.config.collision_distance, self.margin)
+    def _floor(self, core: NavCore, i: int, push: MoverPush) -> ClearanceFloor:
+        """The floor a rollout of world i keeps from where it stands now (the look-ahead's)."""
+        distance = core.config.collision_distance
+        return rollout_floor(float(core.clearance[i]), distance, self.margin, push.on)
 
     def _next_check(self, step_no: int, rollout_steps: int) -> int:
         """The training step at which the next validation is due, after one at ``step_no`` that
@@ -459,13 +452,14 @@ class Retrainer:
         s = self.settings
         return step_no + max(s.validate_steps, int(np.ceil(rollout_steps * s.validate_wait)))
 
-    def _floor_breaks(self, st: EpisodeState, term, collided, reached, reward, pushed=None):
+    def _floor_breaks(self, st: EpisodeState, term, collided, reached, reward):
         """End an episode that breaks its :class:`ClearanceFloor` as a collision, with the
         collision reward: the agent must not learn a way the safety check then refuses."""
         core = st.core
+        pushed = st.push.after()
         broken = np.zeros_like(term)
         for i in range(term.size):
-            p = 0.0 if pushed is None else float(pushed[i])
+            p = float(pushed[i])
             if not (term[i] or reached[i]) and not st.floors[i].ok(float(core.clearance[i]), p):
                 broken[i] = True
         if not broken.any():
@@ -495,9 +489,7 @@ class Retrainer:
         core.restore(i, snap)
         core.steps[i] = 0
         core.max_steps[i] = self.settings.episode_steps
-        limit = core.config.collision_distance + self.margin
-        bottom = self._bottom(st.push, core) if st.push is not None else None
-        floor = ClearanceFloor(float(core.clearance[i]), limit, bottom=bottom)
+        floor = self._floor(core, i, st.push)
         if i < len(st.floors):
             st.floors[i], st.starts[i] = floor, begins
         else:

@@ -192,10 +192,14 @@ MOVER_SHARE = 0.5  # of the margin a mover's own approach may take; the rest sta
 # whole margin cost a physical graze (docs/PERFORMANCE.md, ninth round)
 
 
-def mover_bottom(distance: float, margin: float) -> float:
-    """[m] How far a mover's own approach may lower a :class:`ClearanceFloor` of the collision
-    ``distance`` plus ``margin``: by ``MOVER_SHARE`` of the margin, never more."""
-    return distance + (1.0 - MOVER_SHARE) * margin
+def rollout_floor(
+    start: float, distance: float, margin: float, movers_give_way: bool
+) -> ClearanceFloor:
+    """The :class:`ClearanceFloor` of a rollout from a state with clearance ``start``: the
+    collision ``distance`` plus ``margin``; with ``movers_give_way`` (and a margin to give) a
+    mover's own approach may take ``MOVER_SHARE`` of the margin, never more."""
+    bottom = distance + (1.0 - MOVER_SHARE) * margin if movers_give_way and margin > 0 else None
+    return ClearanceFloor(start, distance + margin, bottom=bottom)
 
 
 class MoverPush:
@@ -205,20 +209,25 @@ class MoverPush:
 
     def __init__(self, core: NavCore):
         self.core = core
-        self.on = bool(np.any(core.world.n_dyn > 0))
         self._xy = np.zeros((core.n, 2))
         self._clear = np.zeros(core.n)
         self._still = np.zeros(core.n)
+        self._none = np.zeros(core.n)
+
+    @property
+    def on(self) -> bool:
+        """Whether any world holds movers now."""
+        return bool(np.any(self.core.world.n_dyn > 0))
 
     def before(self) -> None:
         if self.on:
             self._xy[:] = self.core.poses[:, :2]
             self._clear[:] = self.core.clearance
 
-    def after(self) -> np.ndarray | None:
-        """(N,) [m] the movers' own approach in the step just taken; None without movers."""
+    def after(self) -> np.ndarray:
+        """(N,) [m] the movers' own approach in the step just taken (zeros without movers)."""
         if not self.on:
-            return None
+            return self._none
         self.core.world.clearance(self._xy, out=self._still)
         return np.maximum(0.0, self._clear - self._still)
 
@@ -235,15 +244,13 @@ def lookahead(
 
     A step that collides, or breaks the :class:`ClearanceFloor` of the collision distance plus
     ``margin``, is a risk; with ``movers_give_way`` (the default) a mover's own approach may
-    take part of the margin (:func:`mover_bottom`), without it none (a wait's "is the way
+    take part of the margin (:func:`rollout_floor`), without it none (a wait's "is the way
     clear"). From up to ``escape_band`` inside the collision distance a step collides only
     when it comes closer (:func:`collision_threshold`).
     """
     distance = core.config.collision_distance
     push = MoverPush(core)
-    gives = push.on and margin > 0.0 and movers_give_way
-    bottom = mover_bottom(distance, margin) if gives else None
-    floor = ClearanceFloor(float(core.clearance[0]), distance + margin, bottom=bottom)
+    floor = rollout_floor(float(core.clearance[0]), distance, margin, push.on and movers_give_way)
     threshold = collision_threshold(float(core.clearance[0]), distance, escape_band)
     core.set_collision_distance(distance if threshold is None else threshold)
     snap = core.snapshot(0)
@@ -256,8 +263,7 @@ def lookahead(
             action = np.asarray(policy(core.obs[0]), dtype=np.float64).reshape(1, 2)
             push.before()
             _, _, term, _, collided, got = core.step(action)
-            pushed = push.after()
-            p0 = 0.0 if pushed is None else float(pushed[0])
+            p0 = float(push.after()[0])
             path.append((float(core.poses[0, 0]), float(core.poses[0, 1])))
             min_clear = min(min_clear, float(core.clearance[0]))
             if collided[0] or (margin > 0.0 and not got[0] and not floor.ok(core.clearance[0], p0)):
