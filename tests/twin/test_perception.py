@@ -223,6 +223,28 @@ def test_spurious_single_returns_are_rejected(perception):
     assert math.hypot(noisy[0].x - circle.x, noisy[0].y - circle.y) < 0.01
 
 
+@pytest.mark.parametrize("side", [-1, 1])
+@pytest.mark.parametrize("shape", ["circle", "box"])
+def test_a_stray_return_beside_an_edge_does_not_drag_the_fit(perception, side, shape):
+    """A spurious return one beam past an object's edge, 0.3 m nearer: near enough to be joined
+    to the object by the breakpoint, it must not turn a walker into a box half a metre wide
+    (seen in a twin mission: the phantom box was a static risk, and the robot retrained)."""
+    ob = Circle(6.5, 5.0, 0.3) if shape == "circle" else Box(6.8, 5.0, 0.4, 0.8, 0.0)
+    circles, boxes = ([ob], []) if shape == "circle" else ([], [ob])
+    # the robot's lidar: 180 beams, 2 deg apart
+    scan, odom = make_scan((5.0, 5.0, 0.0), circles, boxes, angles=synth.uniform_angles(180))
+    clean = perception.detect(scan, odom)
+    hit = np.flatnonzero(np.isfinite(scan.ranges) & (scan.ranges < 3.0))
+    edge = int(hit.max() if side > 0 else hit.min())
+    ranges = scan.ranges.copy()
+    ranges[edge + side] = ranges[edge] - 0.3
+    (d,) = perception.detect(Scan(0.0, scan.angles, ranges), odom)
+    (c,) = clean
+    assert d.kind == c.kind == shape
+    assert math.hypot(d.x - c.x, d.y - c.y) < 0.01
+    assert abs(d.radius - c.radius) < 0.01
+
+
 def test_dropouts_do_not_split_or_lose_obstacles(perception):
     """10 % of beams nan or inf: every obstacle still comes out once. A box may lose the beam at
     a face's end, which shortens that face by one more beam spacing, hence 8 cm here."""

@@ -57,6 +57,13 @@ class PerceptionConfig:
     face (about 7 sigma of the averaged range over a long segment); it sets how deep the seam
     between two touching objects must be to keep them apart."""
 
+    stray_gap: float = 0.15
+    """[m] A return at a segment's end is dropped as stray (a spurious return joined to an
+    object's edge) where it is nearer than its neighbour, farther than this from it, and ..."""
+
+    stray_ratio: float = 3.0
+    """... farther than this many times the spacing of the next two returns inward."""
+
     min_points: int = 3
     """Clusters with fewer returns are dropped: a circle or an L-shape needs three points, and one-
     or two-return clusters are mostly dust, mixed pixels at depth jumps, or multipath. Objects

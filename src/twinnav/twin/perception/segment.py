@@ -71,6 +71,9 @@ class Segmenter:
         new[1:] = seg[1:] != seg[:-1]
         lab = np.cumsum(new) - 1
         lab = self._split_concave(px, py, r, lab)
+        stray = self._stray_ends(px, py, r, lab)
+        if stray.any():  # dropped: the rest of the segment is the object
+            px, py, r, lab, beam = (v[~stray] for v in (px, py, r, lab, beam))
         counts = np.bincount(lab)
         big = counts >= c.min_points
         if not big.any():
@@ -129,6 +132,38 @@ class Segmenter:
         threshold = np.clip(threshold + 3.0 * c.range_sigma, c.breakpoint_min, c.breakpoint_max)
         gap = np.hypot(px[1:] - px[:-1], py[1:] - py[:-1])
         return (gap > threshold) | (dphi >= lam) | wall[1:] | wall[:-1]
+
+    def _stray_ends(
+        self, px: np.ndarray, py: np.ndarray, r: np.ndarray, lab: np.ndarray
+    ) -> np.ndarray:
+        """Returns at either end of a segment that lie far from the rest of it (more than
+        ``stray_gap`` and ``stray_ratio`` times the spacing of the next two returns inward) and
+        nearer than their neighbour. A spurious return beside an object's edge is often near
+        enough to be joined to it, and then drags the fit (a walker's circle became a box half
+        a metre wide); the true ends of a convex object, and a face seen at grazing incidence,
+        recede instead. Split off, such a return would be a cluster of one, dropped anyway.
+        Only segments that keep ``min_points`` returns without it lose one."""
+        c = self.config
+        out = np.zeros(lab.size, dtype=bool)
+        new = np.ones(lab.size, dtype=bool)
+        new[1:] = lab[1:] != lab[:-1]
+        starts = np.flatnonzero(new)
+        ends = np.append(starts[1:] - 1, lab.size - 1)
+        ok = ends - starts >= c.min_points  # at least min_points + 1 returns
+        s, e = starts[ok], ends[ok]
+        if s.size == 0:
+            return out
+        gap = np.hypot(px[1:] - px[:-1], py[1:] - py[:-1])  # gap[i]: returns i and i + 1
+        # nearer than its neighbour: no end of one convex object (its ends recede; a face at
+        # grazing incidence recedes too); split off, it would be a cluster of one, dropped
+        far_s = (gap[s] > np.maximum(c.stray_gap, c.stray_ratio * gap[s + 1])) & (r[s] < r[s + 1])
+        far_e = (gap[e - 1] > np.maximum(c.stray_gap, c.stray_ratio * gap[e - 2])) & (
+            r[e] < r[e - 1]
+        )
+        far_e &= ~far_s | (e - s >= c.min_points + 1)  # both ends only if min_points remain
+        out[s[far_s]] = True
+        out[e[far_e]] = True
+        return out
 
     def _split_concave(
         self, px: np.ndarray, py: np.ndarray, r: np.ndarray, lab: np.ndarray
