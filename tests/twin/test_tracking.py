@@ -523,10 +523,12 @@ def test_without_a_probe_the_tracker_behaves_as_before():
 
 def test_the_verification_needs_fresh_evidence_and_yields_to_occupied():
     """Seen free: moving; then no evidence: moving until the last free view (of the place left
-    now, or of the place reached, then) is verify_time old; seen occupied: static at once."""
+    now, or of the place reached, then) is verify_time old; seen occupied: static after
+    verify_clear_scans such looks in a row (one alone, between free views, is not enough)."""
     cfg = TrackerConfig()
+    assert cfg.verify_clear_scans == 2
     tracker = Tracker(cfg)
-    stream = moving_circle_stream(56)
+    stream = moving_circle_stream(59)
 
     def seen_free(x, y):
         return True
@@ -534,7 +536,8 @@ def test_the_verification_needs_fresh_evidence_and_yields_to_occupied():
     def occupied(x, y):
         return False
 
-    probes = [seen_free] * 20 + [never_seen] * 30 + [seen_free] * 5 + [occupied]
+    probes = [seen_free] * 20 + [never_seen] * 30 + [seen_free] * 5 + [occupied, seen_free]
+    probes += [occupied] * 2
     flags = [
         tracker.update(dets, i * DT, probe)[0].is_moving
         for i, (dets, probe) in enumerate(zip(stream, probes, strict=True))
@@ -544,5 +547,6 @@ def test_the_verification_needs_fresh_evidence_and_yields_to_occupied():
     # the scans of up to 1.9 s saw free the places reached later: evidence until those places
     # are reached (0.5 m on, ~0.9 s later), then verify_time more
     assert not any(flags[20 + round((0.9 + cfg.verify_time) / DT) + 1 : 50])
-    assert flags[54] and not flags[55]
+    assert flags[54] and flags[55] and flags[56] and flags[57]  # one occupied look: moving
+    assert not flags[58]  # the second in a row: static
     assert not tracker.tracks[0].motion_verified

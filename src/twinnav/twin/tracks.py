@@ -120,6 +120,12 @@ class TrackerConfig:
     (half or more) returns where it was not; noise or a pose error on a large static object
     puts one or two of a dozen beyond the slack."""
 
+    verify_clear_scans: int = 2
+    """Probes in a row that see a verified track's old or present place occupied before its
+    verification is cleared: one such look can be wrong (a walker coming on half hides the
+    place it left), and a walker taken for a static obstacle for one scan is a static risk
+    (the twin halts and retrains where it should wait)."""
+
     verify_time: float = 1.0
     """[s] With a free-space probe, ``is_moving`` needs a probe within this long that saw the
     place the track left empty. Long enough to bridge scans where that place is hidden behind
@@ -195,6 +201,7 @@ class TrackState:
         "width_measured",
         "history",
         "verified_at",
+        "contrary",
         "held_x",
         "held_y",
     )
@@ -214,6 +221,7 @@ class TrackState:
         self.update_geometry(det, cfg.geometry_alpha)
         self.history: deque[tuple[float, float, float]] = deque([(stamp, self.x, self.y)])
         self.verified_at = -math.inf  # [s] stamp of the latest probe that saw motion
+        self.contrary = 0  # probes in a row since then that saw it where it was
 
     @property
     def kind(self) -> Literal["circle", "box"]:
@@ -376,9 +384,10 @@ class TrackState:
 
         Any look seen free: the track moved (verified at ``stamp``). Otherwise the track's old
         or present place seen occupied: what is there now was there then, evidence against
-        motion (the verification is cleared). A displacement faster than the velocity explains
-        (twice the speed plus ``moving_speed``: the fitted centre jumped to a new face or a
-        merge, a change of model, not motion) is no evidence.
+        motion (``verify_clear_scans`` such probes in a row clear the verification). A
+        displacement faster than the velocity explains (twice the speed plus ``moving_speed``:
+        the fitted centre jumped to a new face or a merge, a change of model, not motion) is no
+        evidence.
         """
         if not self.history or self.history[-1][0] != stamp:
             return  # coasting, or held by an occluded view: no new place to compare
@@ -394,9 +403,11 @@ class TrackState:
         if entered is not None:
             looks.append(_moved_in(free, past.get(entered[0]), x, y, radius, cfg) or None)
         if any(looks):
-            self.verified_at = stamp
+            self.verified_at, self.contrary = stamp, 0
         elif any(seen is not None for seen in looks):
-            self.verified_at = -math.inf
+            self.contrary += 1  # one look can be wrong (a place half hidden by the mover)
+            if self.contrary >= cfg.verify_clear_scans:
+                self.verified_at = -math.inf
 
     def _earlier(
         self, x: float, y: float, stamp: float, reach: float, cfg: TrackerConfig
