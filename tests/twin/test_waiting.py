@@ -124,7 +124,23 @@ def test_a_walker_coming_straight_at_the_robot_is_sidestepped_where_standing_is_
     verdict = check.check(instant.core, Straight(), 0.0, 0.1)
     decision = Waiter(sidestep).judge(instant, verdict, Straight(), 0.0, 0.1)
     assert not decision.wait and "not safe" in decision.reason
-    assert not decision.unsafe_hold  # nor does it brake to look again: it cannot tell either
+    assert not decision.unsafe_hold  # it stands already: no brake to look again from
+    # given the robot's own wheels, it judges its holds on them: the sidestep is there again
+    decision = Waiter(sidestep, wheels=HUSKY).judge(instant, verdict, Straight(), 0.0, 0.1)
+    assert decision.wait and "sidestepping" in decision.reason
+
+
+def test_standing_is_an_exact_zero_twist_the_runtime_e_stops_on():
+    """The hold "waiting" is judged as the e-stop (wheels zero at once); the twist it hands
+    the runtime must be exactly zero, or the robot gets a velocity command of -7e-9 m/s and
+    rolls on along its ramp while the twin thinks it stands (seen in test-dynamic)."""
+    check = SafetyCheck()
+    for nav in (NavConfig(), HUSKY):
+        twin = _twin_with(moving=[(4.8, 5.5, 0.0, -0.6)], nav=nav)
+        verdict = check.check(twin.core, Straight(), 0.0, 0.1)
+        decision = Waiter().judge(twin, verdict, Straight(), 0.0, 0.1)
+        assert decision.wait and decision.reason.startswith("waiting")
+        assert decision.twist == (0.0, 0.0)
 
 
 def test_a_sidestep_is_never_into_a_static_obstacle():
@@ -148,10 +164,10 @@ def test_a_walker_crossing_in_front_is_waited_for_without_retraining(pre, planne
     assert rep.outcome == Outcome.SUCCESS
     assert rep.physical_collisions == 0
     assert Mode.WAITING in _modes(rep)
-    if planner == "astar":  # the twin models the Husky's ramps: it yields from speed
-        assert rep.retrainings == []  # the wait resolved itself
-    else:  # the paper's twin on instant wheels: from speed only the e-stop, then retraining
-        assert all(r["success"] for r in rep.retrainings)
+    # the wait resolved itself: the twin that models the Husky's ramps yields from speed; the
+    # paper's twin on instant wheels e-stops, looks again from standstill and backs off
+    assert rep.retrainings == []
+    assert rep.waits_resolved >= 1
     assert rep.waiting_time_s > 0.0
     assert rep.mission_time_s >= rep.travel_time_s + rep.waiting_time_s - 1e-9
     assert "waiting" in rep.summary()

@@ -32,13 +32,14 @@ from twinnav.twin.recovery import RECOVERIES, Recovery, RecoverySettings
 from twinnav.twin.retrain import HumanInput, Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetyCheck, SafetySettings, Verdict
 from twinnav.twin.tracking import Tracker
-from twinnav.twin.waiting import Waiter, WaitSettings
+from twinnav.twin.waiting import STILL, Waiter, WaitSettings
 from twinnav.twin.watchdog import DataWatch, Problem, WatchSettings
 from twinnav.types import Link, Mode, Outcome, RetrainEnd, Risk
 
 METHODS = ("td3", "td3dt", "hitl")
 
 
+BRAKE_S = 1.5  # [s] an e-stop for movers is judged again while the robot brakes, this long at most
 MAP_SWEEPS = 2  # with a planner the robot starts once the map holds this many sweeps
 
 
@@ -186,7 +187,8 @@ class TwinRuntime:
             else None
         )
         self.safety = SafetyCheck(st.safety)
-        self.waiter = Waiter(st.wait, st.safety)
+        # holds (stand, back off, sidestep) are judged on the robot's own wheels
+        self.waiter = Waiter(st.wait, st.safety, self.nav.with_drive_train("robot", wheels))
         self.modes = ModeMachine(Mode.AUTONOMOUS)
         self.human = human if st.method == "hitl" else None
         self.retrainer = self._retrainer(agent, buffers, seed) if st.method != "td3" else None
@@ -205,7 +207,7 @@ class TwinRuntime:
         self.last_scan: Scan | None = None
         self.last_odom: Odometry | None = None
         self.command = (0.0, 0.0)
-        self._braked = False  # e-stopped for movers no hold could avoid: judged once more
+        self._braked = 0  # cycles e-stopped for movers no hold could avoid (then judged again)
         self.estopped: str | None = None  # reason, while an emergency stop holds the robot
         self._robot_lock = threading.RLock()  # the robot is driven by one thread at a time
         self.retrain_status: dict | None = None  # latest retraining progress (for displays)
@@ -280,12 +282,14 @@ class TwinRuntime:
             return self._retrain(ended.reason)
         return ended
 
-    def _halt(self, reason: str) -> None:
-        """Zero velocity at once, then HALTED with the reason."""
+    def _halt(self, reason: str, in_wait: bool = False) -> None:
+        """Zero velocity at once, then HALTED with the reason (``in_wait``: an e-stop within
+        a wait, which goes on: it is judged again next cycle)."""
         self.robot.stop()
         self.command = (0.0, 0.0)
         self.watch.commanded(0.0)
-        self.waiter.end(self.clock, resolved=False)
+        if not in_wait:
+            self.waiter.end(self.clock, resolved=False)
         self.modes.to(Mode.HALTED, self.clock, reason)
 
     def _hold(self, reason: str, twist: tuple[float, float]) -> None:
@@ -377,12 +381,11 @@ class TwinRuntime:
         wait = self.waiter.judge(self.twin, verdict, self._policy, self.clock, dt)
         if wait.wait:
             return self._hold(wait.reason, wait.twist)
-        if wait.unsafe_hold and not self._braked:
+        if wait.unsafe_hold and self._brake(dt):
             # only movers at risk, and no hold keeps the floor from the present speed: the
-            # e-stop now, and the judgement again from standstill (with a fresh estimate of the
-            # movers' paths) before any retraining
-            self._braked = True
-            self._halt(f"{verdict.risk}: stopping for a mover")
+            # e-stop now, and the judgement again every cycle while the robot brakes and once
+            # from standstill (with a fresh estimate of the movers' paths) before any retraining
+            self._halt(f"{verdict.risk}: stopping for a mover", in_wait=True)
             return None
         turn = self._turn(verdict, nav)
         if isinstance(turn, str):  # STOP_FIRST: the e-stop now, the turn from standstill next
@@ -401,9 +404,18 @@ class TwinRuntime:
             return Outcome.OPERATOR_NEEDED
         return _Retrain(reason)
 
+    def _brake(self, dt: float) -> bool:
+        """May the e-stop for movers go on a cycle more, to be judged again (a robot still
+        rolling, for at most ``BRAKE_S``; then once from standstill)?"""
+        rolling = self.last_odom is not None and abs(self.last_odom.v) > STILL
+        if self._braked >= 1 and not rolling or self._braked * dt >= BRAKE_S:
+            return False
+        self._braked += 1
+        return True
+
     def _resume(self) -> Outcome | None:
         """The check passed: AUTONOMOUS (from a wait or a halt) and the policy's action."""
-        self._braked = False
+        self._braked = 0
         if self.recovery is not None:
             self.recovery.stop()
         if self.modes.mode == Mode.WAITING:

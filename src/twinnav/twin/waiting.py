@@ -19,7 +19,8 @@ answer is to let them pass (as Nav2's collision monitor stops and resumes when i
   same look-ahead, and the first that keeps the floor is held for this cycle (the choice is
   made afresh every cycle). A twin on instant wheels (no drive train, the paper's twin without a
   planner) cannot predict how a ramped robot brakes, turns and rolls into a yield: it offers no
-  sidestep, and backs off only from standstill (a rolling robot gets the e-stop alone);
+  sidestep, and backs off only from standstill or on from a back-off (a robot rolling forwards
+  gets the e-stop alone, then the judgement again from standstill);
 * the wait has lasted less than ``timeout_s``, and the mover that causes it still moves (a
   tracked speed of at least ``stopped_speed``: one that stands in the way will not clear it).
 
@@ -36,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twinnav.envs.config import NavConfig
 from twinnav.envs.core import NavCore
 from twinnav.sim.kernels import wrap_angle
 from twinnav.sim.layout import Layout
@@ -70,9 +72,18 @@ class WaitDecision:
 class Waiter:
     """Judges risks for WAITING and keeps the mission's waiting time (``total_s``, ``waits``)."""
 
-    def __init__(self, settings: WaitSettings | None = None, safety: SafetySettings | None = None):
+    def __init__(
+        self,
+        settings: WaitSettings | None = None,
+        safety: SafetySettings | None = None,
+        wheels: NavConfig | None = None,
+    ):
         self.settings = settings or WaitSettings()
         self.safety = safety or SafetySettings()
+        # the robot's own drive train, for the holds of a twin on instant wheels (None: the
+        # twin's wheels, and on instant wheels no sidestep and no back-off from speed)
+        self.wheels = wheels if wheels is not None and wheels.has_drive_train else None
+        self._held: NavCore | None = None
         self.since: float | None = None  # mission time the present wait began, None if none
         self.total_s = 0.0  # [s] time spent waiting this mission
         self.waits = 0  # waits begun
@@ -103,8 +114,8 @@ class Waiter:
         a robot that stepped aside for a walker coming at it must not drive back into its way
         the moment the walker is 1.5 s off. "Clear" is strict: no mover may take any of the
         margin (the look-ahead lets a mover's own approach take half of it)."""
-        if not twin.core.config.has_drive_train:
-            return True  # the paper's twin (instant wheels) never sidesteps: nothing to undo
+        if not twin.core.config.has_drive_train and self.wheels is None:
+            return True  # a twin on instant wheels alone never sidesteps: nothing to undo
         sf = self.safety
         steps = max(1, int(round(max(sf.horizon_s, self.settings.hold_horizon_s) / dt)))
         verdict = lookahead(twin.core, policy, steps, sf.margin, sf.escape_band,
@@ -127,10 +138,14 @@ class Waiter:
         if causes and all(m.speed < s.stopped_speed for m in causes):
             return WaitDecision(False, "a mover stopped in the way")
         hold = max(self.safety.horizon_s, s.hold_horizon_s)
-        found = self._safe_hold(twin.core, max(steps, int(round(hold / dt))), causes)
-        if found is None:  # a twin with a drive train saw it from the robot's present speed
+        core = self._hold_world(twin)
+        found = self._safe_hold(core, max(steps, int(round(hold / dt))), causes)
+        if found is None:
+            # seen from the robot's present speed on wheels that ramp; instant wheels offer a
+            # robot rolling forwards no back-off: either may still wait from standstill
+            rolling = float(core.wheels[0, 0]) > STILL
             return WaitDecision(False, "holding still is not safe either",
-                                unsafe_hold=twin.core.config.has_drive_train)  # fmt: skip
+                                unsafe_hold=core.config.has_drive_train or rolling)  # fmt: skip
         how, twist = found
         if self.since is None:
             self.since, self._length = now, 0.0
@@ -162,6 +177,8 @@ class Waiter:
             finally:
                 core.wheels[0], core.prev_action[0] = saved
             if safe:
+                if estop:  # exactly zero: the runtime e-stops on it (the action's round trip
+                    return how, (0.0, 0.0)  # gives -7e-9 m/s: a ramped stop that rolls on)
                 v, om = core.config.action_to_twist(np.asarray(policy(core.obs[0])))
                 return how, (float(v), float(om))
         return None
@@ -176,8 +193,10 @@ class Waiter:
         backs = [max(float(v), cfg.v_min) for v in self.settings.yield_speeds]
         for v in (v for v in backs if v == 0.0):
             yield "waiting", _constant(core, v), True
-        if not cfg.has_drive_train and abs(float(core.wheels[0, 0])) > STILL:
-            return  # instant wheels in the twin: a rolling robot gets the e-stop alone
+        if not cfg.has_drive_train and float(core.wheels[0, 0]) > STILL:
+            # instant wheels in the twin: a robot rolling forwards gets the e-stop alone (one
+            # already backing off goes on: the twin's only error is how soon it is at speed)
+            return
         if cfg.has_drive_train:  # a twin on instant wheels cannot tell how a ramped robot
             yield from self._sidesteps(core, causes)  # turns and rolls into a sidestep
         for v in (v for v in backs if v != 0.0):
@@ -197,6 +216,33 @@ class Waiter:
                 for speed in self.settings.sidestep_speeds:
                     how = f"yielding (sidestepping towards {deg:.0f} deg at {speed:g} m/s)"
                     yield how, _steer(core, heading, speed), False
+
+    def _hold_world(self, twin) -> NavCore:
+        """Where the holds are judged: the twin itself, or -- a twin on instant wheels (the
+        paper's) given the robot's ``wheels`` -- a copy of its world on the robot's own drive
+        train. A hold is a plain command, not the policy, so nothing ties it to the wheels the
+        policy was trained on; only the robot's own tell how it brakes from speed, turns and
+        rolls into a yield (on instant wheels a robot at 1 m/s "stands" at once, and a back-off
+        that keeps pace with a walker on paper loses to it on ramps)."""
+        src = twin.core
+        if src.config.has_drive_train or self.wheels is None:
+            return src
+        if self._held is None:
+            self._held = NavCore(src.scenarios[0], 1, self.wheels)
+            x, y, yaw = (float(v) for v in src.poses[0])
+            gx, gy = (float(v) for v in src.goals[0])
+            self._held.reset(0, Layout((), (), (), (x, y, yaw), (gx, gy)))
+        core = self._held
+        core.world.arena[0] = src.world.arena[0]
+        core.world.set_static(0, twin.circles, twin.boxes)
+        core.world.set_dynamic(0, tuple(twin.moving), seed=0)
+        core.set_pose(0, *(float(v) for v in src.poses[0]))
+        core.set_goal(0, *(float(v) for v in src.goals[0]))
+        core.prev_action[0] = src.prev_action[0]
+        core.wheels[0] = src.wheels[0]  # the odometry's speeds (the mirror sets them)
+        core.steps[0] = 0
+        core.refresh(0)
+        return core
 
     def _static_world(self, twin) -> NavCore:
         src = twin.core
