@@ -224,44 +224,14 @@ class Waiter:
         policy was trained on; only the robot's own tell how it brakes from speed, turns and
         rolls into a yield (on instant wheels a robot at 1 m/s "stands" at once, and a back-off
         that keeps pace with a walker on paper loses to it on ramps)."""
-        src = twin.core
-        if src.config.has_drive_train or self.wheels is None:
-            return src
-        if self._held is None:
-            self._held = NavCore(src.scenarios[0], 1, self.wheels)
-            x, y, yaw = (float(v) for v in src.poses[0])
-            gx, gy = (float(v) for v in src.goals[0])
-            self._held.reset(0, Layout((), (), (), (x, y, yaw), (gx, gy)))
-        core = self._held
-        core.world.arena[0] = src.world.arena[0]
-        core.world.set_static(0, twin.circles, twin.boxes)
-        core.world.set_dynamic(0, tuple(twin.moving), seed=0)
-        core.set_pose(0, *(float(v) for v in src.poses[0]))
-        core.set_goal(0, *(float(v) for v in src.goals[0]))
-        core.prev_action[0] = src.prev_action[0]
-        core.wheels[0] = src.wheels[0]  # the odometry's speeds (the mirror sets them)
-        core.steps[0] = 0
-        core.refresh(0)
-        return core
+        if twin.core.config.has_drive_train or self.wheels is None:
+            return twin.core
+        self._held = _world_copy(self._held, twin, self.wheels, movers=True)
+        return self._held
 
     def _static_world(self, twin) -> NavCore:
-        src = twin.core
-        if self._scratch is None or self._scratch.config is not src.config:
-            self._scratch = NavCore(src.scenarios[0], 1, src.config)
-            x, y, yaw = (float(v) for v in src.poses[0])
-            gx, gy = (float(v) for v in src.goals[0])
-            self._scratch.reset(0, Layout((), (), (), (x, y, yaw), (gx, gy)))
-        core = self._scratch
-        core.world.arena[0] = src.world.arena[0]
-        core.world.set_dynamic(0, (), seed=0)
-        core.world.set_static(0, twin.circles, twin.boxes)
-        core.set_pose(0, *(float(v) for v in src.poses[0]))
-        core.set_goal(0, *(float(v) for v in src.goals[0]))
-        core.prev_action[0] = src.prev_action[0]
-        core.wheels[0] = src.wheels[0]
-        core.steps[0] = 0
-        core.refresh(0)
-        return core
+        self._scratch = _world_copy(self._scratch, twin, twin.core.config, movers=False)
+        return self._scratch
 
     def _causes(self, twin, verdict: Verdict) -> list:
         """The movers near enough to the robot's look-ahead path to cause its risk."""
@@ -275,6 +245,28 @@ class Waiter:
             if d < reach:
                 out.append(m)
         return out
+
+
+def _world_copy(core: NavCore | None, twin, config: NavConfig, movers: bool) -> NavCore:
+    """``twin``'s world on ``config``'s wheels, in ``core`` (a new one where None or of another
+    config): its static obstacles, and its movers where ``movers``; the robot's pose, goal,
+    last action and wheel speeds (the odometry's: the mirror sets them) as the twin has them."""
+    src = twin.core
+    if core is None or core.config is not config:
+        core = NavCore(src.scenarios[0], 1, config)
+        x, y, yaw = (float(v) for v in src.poses[0])
+        gx, gy = (float(v) for v in src.goals[0])
+        core.reset(0, Layout((), (), (), (x, y, yaw), (gx, gy)))
+    core.world.arena[0] = src.world.arena[0]
+    core.world.set_static(0, twin.circles, twin.boxes)
+    core.world.set_dynamic(0, tuple(twin.moving) if movers else (), seed=0)
+    core.set_pose(0, *(float(v) for v in src.poses[0]))
+    core.set_goal(0, *(float(v) for v in src.goals[0]))
+    core.prev_action[0] = src.prev_action[0]
+    core.wheels[0] = src.wheels[0]
+    core.steps[0] = 0
+    core.refresh(0)
+    return core
 
 
 def _direction(m) -> tuple[float, float]:
