@@ -408,7 +408,7 @@ class TwinRuntime:
         """May the e-stop for movers go on a cycle more, to be judged again (a robot still
         rolling, for at most ``BRAKE_S``; then once from standstill)?"""
         rolling = self.last_odom is not None and abs(self.last_odom.v) > STILL
-        if self._braked >= 1 and not rolling or self._braked * dt >= BRAKE_S:
+        if (self._braked >= 1 and not rolling) or self._braked * dt >= BRAKE_S:
             return False
         self._braked += 1
         return True

@@ -17,10 +17,13 @@ answer is to let them pass (as Nav2's collision monitor stops and resumes when i
   the smaller turn); then backing off straight at ``yield_speeds`` (a walker passing close to
   where the robot stopped, with no room to the sides). Each is a closed-loop rollout under the
   same look-ahead, and the first that keeps the floor is held for this cycle (the choice is
-  made afresh every cycle). A twin on instant wheels (no drive train, the paper's twin without a
-  planner) cannot predict how a ramped robot brakes, turns and rolls into a yield: it offers no
-  sidestep, and backs off only from standstill or on from a back-off (a robot rolling forwards
-  gets the e-stop alone, then the judgement again from standstill);
+  made afresh every cycle). The holds are plain commands, not the policy, so they are judged
+  on the robot's own wheels: a twin on instant wheels (no drive train, the paper's twin
+  without a planner) cannot predict how a ramped robot brakes, turns and rolls into a yield,
+  so given the robot's drive train (``wheels``; the runtime always gives it) the holds run in
+  a copy of its world on those wheels; without it, it offers no sidestep and backs off only
+  from standstill or on from a back-off (a robot rolling forwards gets the e-stop alone, then
+  the judgement again from standstill);
 * the wait has lasted less than ``timeout_s``, and the mover that causes it still moves (a
   tracked speed of at least ``stopped_speed``: one that stands in the way will not clear it).
 
