@@ -122,9 +122,10 @@ class TrackerConfig:
 
     verify_clear_scans: int = 2
     """Probes in a row that see a verified track's old or present place occupied before its
-    verification is cleared: one such look can be wrong (a walker coming on half hides the
-    place it left), and a walker taken for a static obstacle for one scan is a static risk
-    (the twin halts and retrains where it should wait)."""
+    verification is cleared (a probe that sees it free restarts the count; one that sees
+    neither leaves it): one such look can be wrong (a walker coming on half hides the place it
+    left), and a walker taken for a static obstacle for one scan is a static risk (the twin
+    halts and retrains where it should wait)."""
 
     verify_time: float = 1.0
     """[s] With a free-space probe, ``is_moving`` needs a probe within this long that saw the
