@@ -92,6 +92,7 @@ class MissionReport:
     waits: int = 0  # waits begun ...
     waits_resolved: int = 0  # ... and those that ended with the way clear, without retraining
     recovery_steps: int = 0  # control steps the twin turned the robot on the spot (spin recovery)
+    approach_steps: int = 0  # control steps the twin steered onto the goal (final approach)
 
     def summary(self) -> str:
         pose = (
@@ -113,6 +114,9 @@ class MissionReport:
         if self.recovery_steps:
             lines.append(f"  turned on the spot towards the path for {self.recovery_steps} "
                          "control steps (the twin's recovery, not the policy)")  # fmt: skip
+        if self.approach_steps:
+            lines.append(f"  steered onto the goal for {self.approach_steps} control steps "
+                         "(the twin's final approach, not the policy)")  # fmt: skip
         for k, r in enumerate(self.retrainings):
             lines.append(
                 f"  retraining {k + 1} at t={r['time_s']:.1f} s ({r['reason']}): "
@@ -244,6 +248,7 @@ def _report(sc: Scenario, method, reality, seed, res: MissionResult, forgetting)
         waits=res.waits,
         waits_resolved=res.waits_resolved,
         recovery_steps=res.recovery_steps,
+        approach_steps=res.approach_steps,
     )
 
 
@@ -275,6 +280,7 @@ def _block(rs: list[MissionReport]) -> dict:
         "waits": sum(r.waits for r in rs),
         "waits_resolved": sum(r.waits_resolved for r in rs),  # retrainings a wait avoided
         "recovery_steps": sum(r.recovery_steps for r in rs),  # the twin's turns, not the policy
+        "approach_steps": sum(r.approach_steps for r in rs),  # the twin's final approaches
         "retrainings": len(retr),
         "mean_retrain_time_s": _mean([x["seconds"] for x in retr]),
         "physical_collisions": sum(r.physical_collisions for r in rs),

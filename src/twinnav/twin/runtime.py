@@ -21,6 +21,7 @@ import numpy as np
 
 from twinnav.envs.config import DRIVE_TRAINS, NavConfig
 from twinnav.robots.base import GroundTruth, KnownDriveTrain, Odometry, Robot, Scan, Stepped
+from twinnav.twin.approach import Approach, ApproachSettings
 from twinnav.twin.freespace import free_space_probe
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
@@ -62,6 +63,10 @@ class TwinSettings:
     # is a static risk and the subgoal lies behind (twinnav.twin.recovery); "none" halts at once
     recovery: str = "spin"
     turn: RecoverySettings = field(default_factory=RecoverySettings)
+    # with a planner: the twin steers the last metre onto the goal where the policy orbits it
+    # (twinnav.twin.approach); False: the policy alone
+    approach: bool = True
+    final: ApproachSettings = field(default_factory=ApproachSettings)
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
     watch: WatchSettings = field(default_factory=WatchSettings)  # stale, lost, jumps
@@ -87,6 +92,7 @@ class MissionResult:
     waits: int = 0  # waits begun ...
     waits_resolved: int = 0  # ... and those that ended with the way clear (no retraining)
     recovery_steps: int = 0  # control steps the twin turned the robot on the spot (not the policy)
+    approach_steps: int = 0  # control steps the twin steered onto the goal (not the policy)
 
 
 def observation_from_scan(scan: Scan, odom: Odometry, goal, prev_action, cfg: NavConfig):
@@ -185,6 +191,9 @@ class TwinRuntime:
             Recovery(st.turn, st.safety.margin, st.safety.escape_band)
             if self.navigator is not None and st.recovery == "spin"
             else None
+        )
+        self.approach = (  # the final approach (with a planner only, as the spin recovery)
+            Approach(self.goal, st.final) if self.navigator is not None and st.approach else None
         )
         self.safety = SafetyCheck(st.safety)
         # holds (stand, back off, sidestep) are judged on the robot's own wheels
@@ -290,6 +299,8 @@ class TwinRuntime:
         self.watch.commanded(0.0)
         if not in_wait:
             self.waiter.end(self.clock, resolved=False)
+        if self.approach is not None:
+            self.approach.reset()
         self.modes.to(Mode.HALTED, self.clock, reason)
 
     def _hold(self, reason: str, twist: tuple[float, float]) -> None:
@@ -427,7 +438,28 @@ class TwinRuntime:
         elif self.modes.mode == Mode.HALTED:
             self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
             self.safety.reset_progress(self.clock, self._progress())
-        return self._forward(np.asarray(self._policy(self.twin.obs), dtype=np.float64))
+        action = self._final_approach()
+        if action is None:
+            action = np.asarray(self._policy(self.twin.obs), dtype=np.float64)
+        return self._forward(action)
+
+    def _final_approach(self) -> np.ndarray | None:
+        """The final approach's action, where it steers now and its look-ahead is safe (None:
+        the policy's own, already checked, drives); said when it begins."""
+        if self.approach is None or self.last_odom is None:
+            return None
+        if not self.approach.update(self.clock, self.last_odom.x, self.last_odom.y):
+            return None
+        sf = self.settings.safety
+        steps = max(1, int(round(sf.horizon_s / self.settings.control_dt)))
+        action = self.approach.action(self.twin.core, steps, sf.margin, sf.escape_band)
+        if action is None:
+            return None
+        if not self.approach.said:
+            self.approach.said = True
+            self._event(Mode.AUTONOMOUS, "the policy circles the goal: the twin steers onto it")
+        self.approach.steps += 1
+        return action
 
     def _turn(self, verdict: Verdict, nav) -> np.ndarray | str | None:
         """The spin recovery's action for this risk (None: halt as usual); said when it begins."""
@@ -557,6 +589,7 @@ class TwinRuntime:
             log.pose_err if truth is not None else float("nan"), list(self.events), log.error,
             log.waiting_steps * st.control_dt, self.waiter.waits, self.waiter.resolved,
             self.recovery.steps if self.recovery is not None else 0,
+            self.approach.steps if self.approach is not None else 0,
         )  # fmt: skip
 
     def _iteration(self, log: _MissionLog, truth: GroundTruth | None) -> Outcome | None:
