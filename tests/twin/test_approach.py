@@ -91,10 +91,10 @@ def test_its_action_turns_towards_the_goal_and_slows_as_it_arrives():
 
 def test_its_action_passes_the_look_ahead_a_wall_on_the_way_is_not_driven_into():
     cfg = NavConfig()
-    a, steps, margin, band = Approach(ORBIT.goal), 15, 0.1, 0.15
+    a = Approach(ORBIT.goal, margin=0.1, escape_band=0.15)
     open_core = NavCore(ORBIT, 1, cfg)
     open_core.reset(0, Layout((), (), (), (6.0, 2.0, math.pi / 2), ORBIT.goal))
-    action = a.action(open_core, steps, margin, band)
+    action = a.action(open_core)
     assert action is not None  # 2 m below the goal, facing it, nothing between
     v, _ = cfg.action_to_twist(action)
     assert v > 0.4
@@ -103,5 +103,5 @@ def test_its_action_passes_the_look_ahead_a_wall_on_the_way_is_not_driven_into()
     walled = NavCore(ORBIT, 1, cfg)
     walled.reset(0, Layout((), (wall,), (), (6.0, 2.0, math.pi / 2), ORBIT.goal))
     pose = walled.poses[0].copy()
-    assert a.action(walled, steps, margin, band) is None
+    assert a.action(walled) is None
     assert np.array_equal(walled.poses[0], pose)  # the look-ahead restored the world

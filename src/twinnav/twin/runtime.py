@@ -193,7 +193,9 @@ class TwinRuntime:
             else None
         )
         self.approach = (  # the final approach (with a planner only, as the spin recovery)
-            Approach(self.goal, st.final) if self.navigator is not None and st.approach else None
+            Approach(self.goal, st.final, st.safety.margin, st.safety.escape_band)
+            if self.navigator is not None and st.approach
+            else None
         )
         self.safety = SafetyCheck(st.safety)
         # holds (stand, back off, sidestep) are judged on the robot's own wheels
@@ -450,15 +452,10 @@ class TwinRuntime:
             return None
         if not self.approach.update(self.clock, self.last_odom.x, self.last_odom.y):
             return None
-        sf = self.settings.safety
-        steps = max(1, int(round(sf.horizon_s / self.settings.control_dt)))
-        action = self.approach.action(self.twin.core, steps, sf.margin, sf.escape_band)
-        if action is None:
-            return None
-        if not self.approach.said:
+        action = self.approach.action(self.twin.core)
+        if action is not None and not self.approach.said:
             self.approach.said = True
             self._event(Mode.AUTONOMOUS, "the policy circles the goal: the twin steers onto it")
-        self.approach.steps += 1
         return action
 
     def _turn(self, verdict: Verdict, nav) -> np.ndarray | str | None:

@@ -154,8 +154,6 @@ class Segmenter:
         if s.size == 0:
             return out
         gap = np.hypot(px[1:] - px[:-1], py[1:] - py[:-1])  # gap[i]: returns i and i + 1
-        # nearer than its neighbour: no end of one convex object (its ends recede; a face at
-        # grazing incidence recedes too); split off, it would be a cluster of one, dropped
         far_s = (gap[s] > np.maximum(c.stray_gap, c.stray_ratio * gap[s + 1])) & (r[s] < r[s + 1])
         far_e = (gap[e - 1] > np.maximum(c.stray_gap, c.stray_ratio * gap[e - 2])) & (
             r[e] < r[e - 1]
