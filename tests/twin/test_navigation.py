@@ -136,6 +136,41 @@ def test_a_door_too_narrow_for_the_clearance_rule_is_planned_by_the_tight_planne
     assert step.progress == pytest.approx(nav.remaining((5.0, 7.5)))
 
 
+def _wall_with(gaps):
+    """A wall across the arena at x = 10, open over the (y0, y1) ``gaps``."""
+    edges = [0.0] + [y for gap in gaps for y in gap] + [H]
+    return [Box(10.0, (a + b) / 2, 0.3, b - a) for a, b in zip(edges[::2], edges[1::2]) if b > a]
+
+
+def _plan_through(gaps, start, goal, times=2):
+    nav = Navigator(W, H, goal, 0.7)
+    wall = _wall_with(gaps)
+    for pose in ((5.0, 2.0, 0.0), (5.0, 7.5, 0.0), (5.0, 13.0, 0.0)):
+        see(nav, pose, wall)
+    steps = [nav.step(start, now=1.0 + k) for k in range(times)]
+    return nav, steps
+
+
+def test_a_long_detour_that_keeps_the_clearance_rule_gives_way_to_the_tight_planners_door():
+    # a 2.0 m door at y = 3 beside the start; the only door wide enough for the clearance
+    # rule is far off at the top: twice as long a way
+    nav, steps = _plan_through([(2.0, 4.0), (12.0, H)], (5.0, 3.0), (16.0, 3.0))
+    assert nav.planner.path is not None  # the wide way exists ...
+    assert max(p[1] for p in nav.planner.path) > 11.0
+    for step in steps:  # ... but the step drives through the door, and stays on it
+        assert step.path is not None and max(p[1] for p in step.path) < 5.0
+        assert step.progress == pytest.approx(nav.remaining((5.0, 3.0)))
+    assert "detour" in steps[0].replanned
+
+
+def test_a_wide_way_a_little_longer_than_the_tight_one_is_kept():
+    # the 2.0 m door at y = 7.5 and a 3 m door just above it: a few metres more, kept
+    nav, steps = _plan_through([(6.5, 8.5), (9.5, 12.5)], (5.0, 7.5), (16.0, 7.5))
+    for step in steps:
+        assert step.path is not None and step.path == nav.planner.path
+        assert any(p[1] > 9.5 for p in step.path)
+
+
 def test_a_subgoal_is_never_nearer_than_min_subgoal_unless_it_is_the_goal():
     from twinnav.twin.navigation import MIN_SUBGOAL
 

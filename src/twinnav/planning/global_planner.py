@@ -99,6 +99,10 @@ class GlobalPlanner:
         self._map_changed = False
         return self.path
 
+    def mark_planned(self, now: float) -> None:
+        """A plan made with :meth:`plan` counts as made at ``now`` (for ``replan_interval``)."""
+        self._planned_at = now
+
     def step(self, pos: Point, goal: Point, now: float) -> PlannerStep:
         """Replan if needed, then choose the subgoal for a robot at ``pos`` [m] at time ``now``."""
         due = self._route_reason(pos, goal) or self.path is None

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twinnav.planning import GlobalPlanner, PlannerConfig
+from twinnav.planning import GlobalPlanner, PlannerConfig, PlannerStep
 from twinnav.robots.base import Scan
 from twinnav.sim.scenario import Box
 from twinnav.twin.occupancy import OccupancyConfig, OccupancyMap, moving_returns
@@ -37,6 +37,15 @@ MIN_SUBGOAL = 1.5
 # [m] The path keeps this beyond the clearance rule of the safety check (1.0 m by default): a
 # path that grazes obstacles at the collision distance would halt the robot at every pass.
 PATH_MARGIN = 0.05
+# A way that keeps the clearance rule but is much longer than the tight planner's (a detour
+# round a field whose passages are a little under 2.24 m) is not taken: the tight way is, where
+# the clearance-keeping path is longer than DETOUR_RATIO x the tight one plus DETOUR_SLACK. A
+# passage at the edge of the wide inflation opens and closes with every sweep's noise, and the
+# robot turned back and forth between the two ways (test-dense seed 0). Back to the wide way
+# only once it is at most BACK_SLACK longer than the tight one.
+DETOUR_RATIO = 1.25
+DETOUR_SLACK = 2.0  # [m]
+BACK_SLACK = 1.0  # [m]
 
 
 def is_mover(t) -> bool:
@@ -151,9 +160,11 @@ class Navigator:
     def step(self, pos: tuple[float, float], now: float) -> NavStep:
         """The subgoal, path and mirror boxes for a robot at ``pos`` [m] at time ``now`` [s]."""
         here = (float(pos[0]), float(pos[1]))
-        ps, self._active = self.planner.step(here, self.goal, now), self.planner
-        if ps.path is None and self.tight is not None:
-            ps, self._active = self.tight.step(here, self.goal, now), self.tight
+        ps = self.planner.step(here, self.goal, now)
+        if self.tight is None:
+            self._active = self.planner
+        else:
+            ps = self._choose(here, ps, now)
         if ps.replanned:
             self.replans += 1
         if ps.path is None or ps.subgoal is None:
@@ -163,6 +174,38 @@ class Navigator:
         boxes = tuple(self.boxes(pos)) + tuple(self._transient)
         self.last = NavStep(subgoal, ps.path, ps.replanned, progress, boxes)
         return self.last
+
+    def _choose(self, here: tuple[float, float], ps: PlannerStep, now: float) -> PlannerStep:
+        """The wide planner's step ``ps``, or the tight one's: where the wide has no path, or
+        where its path is a detour against the tight one's (judged whenever either replans;
+        DETOUR_RATIO, DETOUR_SLACK, BACK_SLACK). The tight planner runs each cycle only while
+        it is the one driven on; else it plans only when the wide one replans."""
+        tight = self.tight
+        if ps.path is None:
+            self._active = tight
+            return tight.step(here, self.goal, now)
+        if self._active is tight:
+            pt = tight.step(here, self.goal, now)
+            if pt.path is None:
+                self._active = self.planner
+                return ps
+            if (ps.replanned or pt.replanned) and not self._detour(here, BACK_SLACK, 1.0):
+                self._active = self.planner
+                return PlannerStep(ps.subgoal, ps.path, ps.replanned or pt.replanned)
+            return PlannerStep(pt.subgoal, pt.path, pt.replanned or ps.replanned)
+        if not ps.replanned:
+            return ps
+        if tight.plan(here, self.goal) is None or not self._detour(here, DETOUR_SLACK,
+                                                                   DETOUR_RATIO):  # fmt: skip
+            return ps
+        self._active = tight
+        tight.mark_planned(now)
+        return PlannerStep(tight.subgoal(here), tight.path, f"{ps.replanned}, detour")
+
+    def _detour(self, here: tuple[float, float], slack: float, ratio: float) -> bool:
+        """Is the wide planner's way longer than ``ratio`` x the tight one's plus ``slack``?"""
+        wide = self._length(self.planner, here)
+        return wide > ratio * self._length(self.tight, here) + slack
 
     def _far_enough(self, pos: tuple[float, float], subgoal: tuple[float, float]):
         """``subgoal``, or if nearer than MIN_SUBGOAL (and not the goal) the first point along
@@ -183,10 +226,14 @@ class Navigator:
 
     def remaining(self, pos: tuple[float, float]) -> float:
         """[m] from ``pos`` to its projection on the path, then along the path to its end."""
-        path = self._active.path
+        return self._length(self._active, pos)
+
+    def _length(self, planner: GlobalPlanner, pos: tuple[float, float]) -> float:
+        """[m] :meth:`remaining` along ``planner``'s path."""
+        path = planner.path
         if not path:
             return math.dist(pos, self.goal)
-        i, proj, off = self._active._project((float(pos[0]), float(pos[1])))
+        i, proj, off = planner._project((float(pos[0]), float(pos[1])))
         rest = (proj, *path[i + 1 :])
         return off + sum(math.dist(a, b) for a, b in zip(rest[:-1], rest[1:], strict=True))
 
