@@ -139,7 +139,8 @@ def test_a_door_too_narrow_for_the_clearance_rule_is_planned_by_the_tight_planne
 def _wall_with(gaps):
     """A wall across the arena at x = 10, open over the (y0, y1) ``gaps``."""
     edges = [0.0] + [y for gap in gaps for y in gap] + [H]
-    return [Box(10.0, (a + b) / 2, 0.3, b - a) for a, b in zip(edges[::2], edges[1::2]) if b > a]
+    spans = zip(edges[::2], edges[1::2], strict=True)
+    return [Box(10.0, (a + b) / 2, 0.3, b - a) for a, b in spans if b > a]
 
 
 def _plan_through(gaps, start, goal, times=2):

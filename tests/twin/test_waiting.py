@@ -12,7 +12,7 @@ from twinnav.twin.mirror import VirtualTwin
 from twinnav.twin.modes import IllegalTransition, ModeMachine
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
-from twinnav.twin.safety import SafetyCheck
+from twinnav.twin.safety import SafetyCheck, Verdict
 from twinnav.twin.waiting import Waiter, WaitSettings
 from twinnav.types import Mode, Outcome, Risk
 
@@ -92,6 +92,46 @@ def test_a_walker_crossing_ahead_is_waited_for_and_one_standing_in_the_way_is_no
     verdict = check.check(standing.core, Straight(), 0.0, 0.1)
     decision = waiter.judge(standing, verdict, Straight(), 0.0, 0.1)
     assert not decision.wait and "stopped in the way" in decision.reason
+
+
+def test_a_walker_crossing_beyond_the_look_ahead_is_waited_for_early():
+    check = SafetyCheck()
+    # crossing 2.5 m ahead, to meet the robot in about 2.3 s: after the 1.5 s look-ahead
+    twin = _twin_with(moving=[(5.5, 6.0, 0.0, -0.6)], nav=HUSKY)
+    assert check.check(twin.core, Straight(), 0.0, 0.1).risk is None
+    waiter = Waiter()
+    early = waiter.ahead(twin, Straight(), 0.0, 0.1)
+    assert early is not None and early.wait and early.twist == (0.0, 0.0)
+    seconds = float(early.reason.split("predicted collision in ")[1].split(" s")[0])
+    assert check.settings.horizon_s < seconds <= waiter.settings.hold_horizon_s
+    assert waiter.waiting and waiter.waits == 1
+    assert Waiter(WaitSettings(early=False)).ahead(twin, Straight(), 0.0, 0.1) is None
+
+
+def test_a_walker_coming_along_the_way_is_not_waited_for_early():
+    # on the robot's own line 3.5 m ahead, coming at it: standing still only lets it come on
+    twin = _twin_with(moving=[(6.5, 4.0, -0.5, 0.0)], nav=HUSKY)
+    assert SafetyCheck().check(twin.core, Straight(), 0.0, 0.1).risk is None
+    waiter = Waiter()
+    assert not waiter.clear(twin, Straight(), 0.1)  # its rollout meets the walker in 3 s ...
+    assert waiter.ahead(twin, Straight(), 0.0, 0.1) is None  # ... but the robot drives on
+    assert not waiter.waiting
+
+
+def test_no_early_wait_for_a_static_risk_ahead_or_after_a_wait_timed_out():
+    box = Box(6.3, 4.0, 0.4, 3.0, 0.0)  # in the way beyond the look-ahead, a walker about
+    twin = _twin_with(boxes=[box], moving=[(5.5, 7.0, 0.0, -0.6)], nav=HUSKY)
+    assert SafetyCheck().check(twin.core, Straight(), 0.0, 0.1).risk is None
+    assert Waiter().ahead(twin, Straight(), 0.0, 0.1) is None
+    crossing = _twin_with(moving=[(5.5, 6.0, 0.0, -0.6)], nav=HUSKY)
+    waiter = Waiter()
+    assert waiter.ahead(crossing, Straight(), 0.0, 0.1) is not None
+    timeout = waiter.settings.timeout_s
+    near = Verdict("a mover is still in the way", [], 1.0, False, Risk.PREDICTED_COLLISION)
+    assert not waiter.judge(crossing, near, Straight(), timeout + 0.1, 0.1).wait  # timed out
+    waiter.end(timeout + 0.1, resolved=False)
+    assert waiter.ahead(crossing, Straight(), timeout + 0.2, 0.1) is None  # quiet a while
+    assert waiter.ahead(crossing, Straight(), 2 * timeout + 0.2, 0.1) is not None
 
 
 def test_a_wait_that_outlasts_its_timeout_ends():
@@ -195,7 +235,9 @@ def test_a_wait_that_does_not_resolve_in_time_halts_and_retrains(pre):
     from twinnav.twin.waiting import WaitSettings
 
     # the walker needs about 1.6 s to pass: a 0.5 s timeout runs out first
-    st = TwinSettings(wait=WaitSettings(timeout_s=0.5), max_retrainings=1, planner="astar",
+    # (no early wait: one that times out while the look-ahead is safe drives on, not halts)
+    st = TwinSettings(wait=WaitSettings(timeout_s=0.5, early=False), max_retrainings=1,
+                      planner="astar",
                       retrain=RetrainSettings(max_updates=40, worlds=2))  # fmt: skip
     rep = run_mission(_scene("crossing", CROSSING), "td3dt", pre, reality="default", seed=0,
                       settings=st)  # fmt: skip

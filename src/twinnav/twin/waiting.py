@@ -60,6 +60,10 @@ class WaitSettings:
     hold_horizon_s: float = 3.0  # [s] a hold must keep the floor this long (>= the look-ahead)
     yield_speeds: tuple[float, ...] = (0.0, -0.2, -0.4)  # [m/s] holds tried in turn (0: stand)
     sidestep_speeds: tuple[float, ...] = (0.5, 1.0)  # [m/s] out of a mover's way ((): never)
+    # wait early: the policy's rollout over hold_horizon_s (movers taking none of the margin)
+    # runs into a mover while the same rollout without movers is safe -- before the
+    # look-ahead's 1.5 s, while standing still can still let the mover pass
+    early: bool = True
 
 
 @dataclass(frozen=True)
@@ -93,6 +97,7 @@ class Waiter:
         self.resolved = 0  # waits that ended with the policy's look-ahead safe again
         self._scratch: NavCore | None = None
         self._length = 0.0  # [s] of the present wait, at the last judgement
+        self._quiet_until = -math.inf  # [s] no early wait before this (one timed out)
 
     @property
     def waiting(self) -> bool:
@@ -119,11 +124,54 @@ class Waiter:
         margin (the look-ahead lets a mover's own approach take half of it)."""
         if not twin.core.config.has_drive_train and self.wheels is None:
             return True  # a twin on instant wheels alone never sidesteps: nothing to undo
+        return self._far_look(twin.core, policy, dt).risk is None
+
+    def ahead(self, twin, policy, now: float, dt: float) -> WaitDecision | None:
+        """The early wait (``early``), for a robot the look-ahead lets drive on: where the
+        policy's rollout over ``hold_horizon_s`` runs into a mover only (the same rollout
+        without movers is safe) and standing still lets every mover pass for ``timeout_s``
+        (a walker crossing ahead; not one coming along the robot's way, which standing only
+        lets come on), the wait begins now; else None, and the robot drives on. Not for
+        ``timeout_s`` after a wait timed out (a walker pacing beside the way must not hold
+        the robot for good)."""
+        s = self.settings
+        if not (s.enabled and s.early and twin.moving) or now < self._quiet_until:
+            return None
+        if not twin.core.config.has_drive_train and self.wheels is None:
+            return None
+        verdict = self._far_look(twin.core, policy, dt)
+        if verdict.risk is None:
+            return None
+        if self._far_look(self._static_world(twin), policy, dt).risk is not None:
+            return None  # a static risk ahead: the look-ahead meets it in its time
+        causes = self._causes(twin, verdict)
+        if causes and all(m.speed < s.stopped_speed for m in causes):
+            return None
+        core = self._hold_world(twin)
+        stand = _constant(core, 0.0)
+        saved = core.wheels[0].copy(), core.prev_action[0].copy()
+        core.set_wheels(0, 0.0, 0.0)
+        core.prev_action[0] = stand(core.obs[0])
+        try:
+            steps = max(1, int(round(s.timeout_s / dt)))
+            sf = self.safety
+            safe = lookahead(core, stand, steps, sf.margin, sf.escape_band).risk is None
+        finally:
+            core.wheels[0], core.prev_action[0] = saved
+        if safe:
+            self.since, self._length = now, 0.0
+            self.waits += 1
+            return WaitDecision(True, f"waiting for a mover to pass ({verdict.risk})", (0.0, 0.0))
+        if any(_coming_at(m, core.poses[0]) for m in causes):
+            return None  # waiting only lets it come on: the robot drives on, the policy evades
+        wait = self.judge(twin, verdict, policy, now, dt)  # a crossing mover: yield as usual
+        return wait if wait.wait else None
+
+    def _far_look(self, core: NavCore, policy, dt: float) -> Verdict:
+        """The policy's rollout over the hold horizon, no mover taking any of the margin."""
         sf = self.safety
         steps = max(1, int(round(max(sf.horizon_s, self.settings.hold_horizon_s) / dt)))
-        verdict = lookahead(twin.core, policy, steps, sf.margin, sf.escape_band,
-                            movers_give_way=False)  # fmt: skip
-        return verdict.risk is None
+        return lookahead(core, policy, steps, sf.margin, sf.escape_band, movers_give_way=False)
 
     def judge(self, twin, verdict: Verdict, policy, now: float, dt: float) -> WaitDecision:
         """May the robot hold still for this risk (``verdict`` of the policy's look-ahead)?"""
@@ -133,6 +181,7 @@ class Waiter:
         if self.since is not None:
             self._length = now - self.since
             if self._length >= s.timeout_s:
+                self._quiet_until = now + s.timeout_s
                 return WaitDecision(False, f"waited {self._length:.1f} s: the way is not clear")
         steps = max(1, int(round(self.safety.horizon_s / dt)))
         if not self._safe_without_movers(twin, policy, steps):
@@ -270,6 +319,17 @@ def _world_copy(core: NavCore | None, twin, config: NavConfig, movers: bool) -> 
     core.steps[0] = 0
     core.refresh(0)
     return core
+
+
+HEAD_ON = math.cos(math.radians(30.0))  # a mover heading within 30 deg of the robot
+
+
+def _coming_at(m, pose) -> bool:
+    """Is the mirrored mover ``m`` heading (within 30 deg) straight at ``pose``?"""
+    ux, uy = _direction(m)
+    dx, dy = float(pose[0]) - m.x, float(pose[1]) - m.y
+    d = math.hypot(dx, dy)
+    return d > 1e-9 and (ux * dx + uy * dy) / d > HEAD_ON
 
 
 def _direction(m) -> tuple[float, float]:
