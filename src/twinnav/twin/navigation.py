@@ -121,7 +121,7 @@ class Navigator:
         self.tight = GlobalPlanner(self.map.spec, tight) if tight.margin < cfg.margin else None
         self._active = self.planner
         self.max_boxes, self.box_range = int(max_boxes), float(box_range)
-        self._boxes: list[Box] = []
+        self._rects = np.empty((0, 4))  # the map's boxes (x, y, length, width), shrunk
         self._boxes_version = -1
         self.replans = 0
         self.last: NavStep | None = None
@@ -241,18 +241,17 @@ class Navigator:
         """The map's occupied cells as boxes shrunk to their cells' centres (a return lies
         somewhere in its cell: this halves the quantisation), nearest ``max_boxes`` within
         ``box_range`` of ``pos``."""
-        if self._boxes_version != self.map.version:
-            res = self.map.spec.resolution
-            self._boxes = [
-                Box(b.x, b.y, max(b.length - res, 0.02), max(b.width - res, 0.02), 0.0)
-                for b in self.map.shapes(10 * self.max_boxes)
-            ]
+        if self._boxes_version != self.map.version:  # arrays, not objects: it changes often
+            rects = self.map.rects(10 * self.max_boxes)
+            rects[:, 2:] = np.maximum(rects[:, 2:] - self.map.spec.resolution, 0.02)
+            self._rects = rects
             self._boxes_version = self.map.version
-        if not self._boxes:
+        rects = self._rects
+        if len(rects) == 0:
             return []
-        xy = np.array([(b.x, b.y) for b in self._boxes])
-        half = np.array([(b.length / 2, b.width / 2) for b in self._boxes])
-        gap = np.maximum(np.abs(xy - np.asarray(pos, dtype=np.float64)) - half, 0.0)
+        off = np.abs(rects[:, :2] - np.asarray(pos, dtype=np.float64))
+        gap = np.maximum(off - rects[:, 2:] / 2, 0.0)
         d = np.hypot(gap[:, 0], gap[:, 1])
-        order = [int(k) for k in np.argsort(d, kind="stable") if d[k] <= self.box_range]
-        return [self._boxes[k] for k in order[: self.max_boxes]]
+        order = np.argsort(d, kind="stable")
+        order = order[d[order] <= self.box_range][: self.max_boxes]
+        return [Box(*(float(v) for v in rects[k]), 0.0) for k in order]

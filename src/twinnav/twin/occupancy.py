@@ -133,6 +133,10 @@ class OccupancyMap:
         """The occupied cells as at most ``max_count`` (default ``max_shapes``) axis-aligned
         boxes covering every occupied cell; past the bound the mask is coarsened 2x at a time
         (boxes then cover a little free space too: conservative)."""
+        return [Box(*(float(v) for v in row)) for row in self.rects(max_count)]
+
+    def rects(self, max_count: int | None = None) -> np.ndarray:
+        """:meth:`shapes` as an array (k, 4) of (x, y, length, width) [m], no objects made."""
         limit = self.config.max_shapes if max_count is None else max_count
         mask, res = self._occupied, self.spec.resolution
         while True:
@@ -141,10 +145,13 @@ class OccupancyMap:
                 break
             mask = _coarsen(mask)
             res *= 2.0
-        return [
-            Box((c0 + c1) * 0.5 * res, (r0 + r1) * 0.5 * res, (c1 - c0) * res, (r1 - r0) * res)
-            for r0, r1, c0, c1 in rects[:limit]
-        ]
+        r = rects[:limit].astype(np.float64)
+        out = np.empty((len(r), 4))
+        out[:, 0] = (r[:, 2] + r[:, 3]) * 0.5 * res
+        out[:, 1] = (r[:, 0] + r[:, 1]) * 0.5 * res
+        out[:, 2] = (r[:, 3] - r[:, 2]) * res
+        out[:, 3] = (r[:, 1] - r[:, 0]) * res
+        return out
 
 
 def moving_returns(
