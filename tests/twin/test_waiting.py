@@ -213,6 +213,20 @@ def test_a_walker_crossing_in_front_is_waited_for_without_retraining(pre, planne
     assert "waiting" in rep.summary()
 
 
+def test_a_wait_of_one_cycle_is_not_announced(pre, capfd):
+    from twinnav.experiments.missions import run_mission
+
+    rep = run_mission(_scene("crossing", CROSSING), "td3dt", pre, reality="default", seed=0)
+    lines = [ln.removeprefix("twin: ") for ln in capfd.readouterr().err.splitlines()]
+    said = [ln for ln in lines if ln.startswith(("waiting", "yielding"))]
+    cleared = [ln for ln in lines if ln.startswith("the way is clear")]
+    waits = [t for t in rep.transitions if t.target == Mode.WAITING]
+    assert rep.outcome == Outcome.SUCCESS and said and len(waits) > len(said)
+    for message in cleared:  # a wait said is one that lasted two cycles or more
+        assert float(message.split("after waiting ")[1].split(" s")[0]) >= 0.2 - 1e-9
+    assert len(cleared) <= len(said)
+
+
 def test_a_walker_coming_the_other_way_is_passed_without_collision(pre):
     from twinnav.experiments.missions import run_mission
 

@@ -219,6 +219,7 @@ class TwinRuntime:
         self.last_odom: Odometry | None = None
         self.command = (0.0, 0.0)
         self._braked = 0  # cycles e-stopped for movers no hold could avoid (then judged again)
+        self._unsaid: str | None = None  # the present wait's notice, until its second cycle
         self.estopped: str | None = None  # reason, while an emergency stop holds the robot
         self._robot_lock = threading.RLock()  # the robot is driven by one thread at a time
         self.retrain_status: dict | None = None  # latest retraining progress (for displays)
@@ -301,6 +302,7 @@ class TwinRuntime:
         self.watch.commanded(0.0)
         if not in_wait:
             self.waiter.end(self.clock, resolved=False)
+            self._unsaid = None
         if self.approach is not None:
             self.approach.reset()
         self.modes.to(Mode.HALTED, self.clock, reason)
@@ -319,7 +321,12 @@ class TwinRuntime:
         self.safety.restart_stall()  # holding still for a mover is not a stall
         if self.modes.mode != Mode.WAITING:
             self.modes.to(Mode.WAITING, self.clock, reason)
-            self._event(Mode.WAITING, f"{reason} (at most {self.settings.wait.timeout_s:g} s)")
+            # said from its second cycle on: a robot that slows for a walker ahead waits one
+            # cycle at a time, and each would be two lines of noise
+            self._unsaid = f"{reason} (at most {self.settings.wait.timeout_s:g} s)"
+        elif self._unsaid is not None:
+            self._event(Mode.WAITING, self._unsaid)
+            self._unsaid = None
 
     def _cycle(self):
         if self.estopped is not None:
@@ -438,8 +445,10 @@ class TwinRuntime:
         if self.modes.mode == Mode.WAITING:
             waited = self.waiter.end(self.clock, resolved=True)
             self.modes.to(Mode.AUTONOMOUS, self.clock, f"the way is clear after {waited:.1f} s")
-            self._event(Mode.AUTONOMOUS, f"the way is clear after waiting {waited:.1f} s: "
-                                         "resuming, no retraining")  # fmt: skip
+            if self._unsaid is None:  # a wait of one cycle was never said
+                self._event(Mode.AUTONOMOUS, f"the way is clear after waiting {waited:.1f} s: "
+                                             "resuming, no retraining")  # fmt: skip
+            self._unsaid = None
             self.safety.reset_progress(self.clock, self.twin.goal_distance)
         elif self.modes.mode == Mode.HALTED:
             self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
