@@ -132,3 +132,28 @@ def test_the_u_stays_closed_with_range_noise_and_pose_error_after_long_facing():
     planner.set_map(m.occupied())
     path = planner.plan((10.5, 7.5), (16.0, 7.5))
     assert path is not None and min(p[0] for p in path) < 8.0
+
+
+def test_a_stray_return_near_the_robot_is_no_wall_but_a_small_box_is():
+    """A lidar's speckle (dust, a mixed pixel: one beam reads short) two sweeps in the same cell
+    half a metre from the robot would be a phantom wall inside the clearance rule; a real box
+    that size shows several returns and is remembered."""
+    pose = (5.0, 7.5, 0.0)
+    angles = uniform_angles(360)
+    m = OccupancyMap(*ARENA, OccupancyConfig(occupied_above=1.2))
+    for _ in range(3):
+        r = cast(pose, angles, [], [], ARENA)
+        r = np.where(r > 10.0, np.inf, r)
+        k = int(np.argmin(np.abs(angles - math.radians(-100.0))))  # one beam reads 0.49 m
+        r[k] = 0.49
+        m.update(pose, angles, r, range_max=10.0)
+    stray = (pose[0] + 0.49 * math.cos(angles[k]), pose[1] + 0.49 * math.sin(angles[k]))
+    assert not _occupied_near(m, *stray)
+    box = Box(5.0, 6.8, 0.15, 0.15, 0.0)  # a real 15 cm box at 0.6 m
+    for _ in range(3):
+        _sweep(m, pose, [box])
+    assert _occupied_near(m, box.x, box.y)
+    off = OccupancyMap(*ARENA, OccupancyConfig(occupied_above=1.2, speckle_range=0.0))
+    for _ in range(3):
+        off.update(pose, angles, r, range_max=10.0)
+    assert _occupied_near(off, *stray)  # without the filter it is one

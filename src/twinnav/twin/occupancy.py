@@ -47,6 +47,13 @@ class OccupancyConfig:
     wall_band: float = 0.15  # [m]
     max_cells: int = 4_000_000  # a bound on the map's memory (a 200 m x 200 m arena at 0.1 m)
     max_shapes: int = 200  # bound on the boxes handed to the mirror
+    # a return nearer than speckle_range with no neighbour (2 beams either side) within
+    # max(speckle_gap, 3 beam spacings at its range) is a speckle (dust, a mixed pixel, as
+    # laser_filters' speckle filter removes them): neither marked nor cleared along. Near the
+    # robot every real surface shows several returns; one stray there is a phantom wall inside
+    # the clearance rule (0 m: off)
+    speckle_range: float = 3.0  # [m]
+    speckle_gap: float = 0.2  # [m]
 
     def __post_init__(self):
         if not (self.resolution > 0 and self.hit > 0 and self.miss > 0
@@ -94,6 +101,8 @@ class OccupancyMap:
             raise ValueError(f"moving {flags.shape} does not match ranges {ranges.shape}")
         c = self.config
         valid = ~np.isnan(ranges) & ~(ranges < range_min)
+        if c.speckle_range > 0:
+            valid &= ~speckles(angles, ranges, c.speckle_range, c.speckle_gap)
         hit = valid & np.isfinite(ranges) & (ranges < range_max)
         length = np.where(hit, ranges - c.free_stop, range_max)
         x, y, yaw = (float(v) for v in pose)
@@ -152,6 +161,29 @@ class OccupancyMap:
         out[:, 2] = (r[:, 3] - r[:, 2]) * res
         out[:, 3] = (r[:, 1] - r[:, 0]) * res
         return out
+
+
+def speckles(
+    angles: np.ndarray, ranges: np.ndarray, within: float, gap: float, window: int = 2
+) -> np.ndarray:
+    """Flags (B,) of the finite returns nearer than ``within`` [m] with no return among the
+    ``window`` beams either side closer to them than max(``gap``, 3 x the beams' spacing at
+    that range) [m]."""
+    a = np.asarray(angles, dtype=np.float64)
+    r = np.asarray(ranges, dtype=np.float64)
+    near = np.isfinite(r) & (np.nan_to_num(r, nan=np.inf) < within)
+    if not near.any():
+        return near
+    company = np.zeros(r.shape, dtype=bool)
+    n = r.size
+    with np.errstate(invalid="ignore"):  # inf and nan ranges: their neighbours keep none
+        px, py = np.cos(a) * r, np.sin(a) * r
+        for k in range(1, window + 1):
+            for lo, hi in ((slice(0, n - k), slice(k, n)), (slice(k, n), slice(0, n - k))):
+                d = np.hypot(px[lo] - px[hi], py[lo] - py[hi])
+                limit = np.maximum(gap, 3.0 * r[lo] * np.abs(a[lo] - a[hi]))
+                company[lo] |= d <= limit
+    return near & ~company
 
 
 def moving_returns(

@@ -27,6 +27,12 @@ answer is to let them pass (as Nav2's collision monitor stops and resumes when i
 * the wait has lasted less than ``timeout_s``, and the mover that causes it still moves (a
   tracked speed of at least ``stopped_speed``: one that stands in the way will not clear it).
 
+While the look-ahead lets the robot drive on, :meth:`Waiter.ahead` may begin a wait early: the
+policy's rollout over ``hold_horizon_s`` meets a mover only, and standing still lets every mover
+pass for ``timeout_s`` (else, for a mover that is not coming straight at the robot, the holds
+above are judged): a robot at 1 m/s that first sees a walker 1.5 s ahead is often past the
+point where standing lets it by.
+
 The runtime re-checks the policy's look-ahead every cycle while WAITING and resumes AUTONOMOUS
 the first time it is safe over the hold horizon too (:meth:`Waiter.clear`), or safe for the
 look-ahead where no hold keeps the floor any more; when :meth:`Waiter.judge` says no more, it
