@@ -14,6 +14,7 @@ from twinnav.sim.layout import Layout
 from twinnav.sim.scenario import Box, Scenario
 from twinnav.twin.approach import Approach, ApproachSettings
 from twinnav.twin.runtime import TwinRuntime, TwinSettings
+from twinnav.twin.safety import SafetySettings
 from twinnav.types import Outcome
 
 # the robot 1 m below its goal, facing +x: full speed at a full left turn circles the goal
@@ -91,7 +92,7 @@ def test_its_action_turns_towards_the_goal_and_slows_as_it_arrives():
 
 def test_its_action_passes_the_look_ahead_a_wall_on_the_way_is_not_driven_into():
     cfg = NavConfig()
-    a = Approach(ORBIT.goal, margin=0.1, escape_band=0.15)
+    a = Approach(ORBIT.goal, safety=SafetySettings(margin=0.1, escape_band=0.15))
     open_core = NavCore(ORBIT, 1, cfg)
     open_core.reset(0, Layout((), (), (), (6.0, 2.0, math.pi / 2), ORBIT.goal))
     action = a.action(open_core)

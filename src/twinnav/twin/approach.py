@@ -29,7 +29,7 @@ import numpy as np
 
 from twinnav.envs.core import NavCore
 from twinnav.sim.kernels import wrap_angle
-from twinnav.twin.safety import lookahead
+from twinnav.twin.safety import SafetySettings, lookahead
 
 
 @dataclass
@@ -40,20 +40,20 @@ class ApproachSettings:
     release_m: float = 0.5  # [m] beyond radius_m: the approach lets go
     speed: float = 0.5  # [m/s] at most, on the approach
     gain: float = 2.0  # [1/s] turn rate per radian of heading error
-    horizon_s: float = 1.5  # [s] its look-ahead (the safety check's)
 
 
 class Approach:
     """Decides each cycle whether the twin steers onto the goal itself."""
 
     def __init__(
-        self, goal: tuple[float, float], settings: ApproachSettings | None = None,
-        margin: float = 0.1, escape_band: float = 0.15,
-    ):  # fmt: skip
+        self,
+        goal: tuple[float, float],
+        settings: ApproachSettings | None = None,
+        safety: SafetySettings | None = None,
+    ):
         self.goal = (float(goal[0]), float(goal[1]))
         self.settings = settings or ApproachSettings()
-        self.margin = margin  # [m] beyond the collision distance, as the look-ahead keeps
-        self.escape_band = escape_band  # [m] as the look-ahead's (SafetySettings)
+        self.safety = safety or SafetySettings()  # the look-ahead each of its actions passes
         self.engaged = False
         self.said = False  # its start was said since it engaged
         self.steps = 0  # control steps it steered this mission
@@ -79,12 +79,13 @@ class Approach:
         return self.engaged
 
     def action(self, core: NavCore) -> np.ndarray | None:
-        """Its action for world 0 of ``core`` now, if over ``horizon_s`` it passes the safety
-        check's look-ahead; else None (the policy's own action, already checked, drives).
-        ``core`` is restored exactly. Counts the steps it steers."""
+        """Its action for world 0 of ``core`` now, if it passes the safety check's look-ahead;
+        else None (the policy's own action, already checked, drives). ``core`` is restored
+        exactly. Counts the steps it steers."""
         policy = self.policy(core)
-        steps = max(1, int(round(self.settings.horizon_s / core.config.dt)))
-        if lookahead(core, policy, steps, self.margin, self.escape_band).risk is not None:
+        sf = self.safety
+        steps = max(1, int(round(sf.horizon_s / core.config.dt)))
+        if lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is not None:
             return None
         self.steps += 1
         return policy(core.obs[0])

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twinnav.envs.core import NavCore
-from twinnav.twin.safety import lookahead
+from twinnav.twin.safety import SafetySettings, lookahead
 from twinnav.types import Risk
 
 RECOVERIES = ("spin", "none")
@@ -44,7 +44,6 @@ STOP_FIRST = "stop first"  # Recovery.turn: a turn applies, but the robot must s
 class RecoverySettings:
     start_angle: float = math.radians(45.0)  # [rad] a subgoal this far off the heading: turn
     stop_angle: float = math.radians(15.0)  # [rad] ... until it is this near
-    horizon_s: float = 1.5  # [s] the turn's look-ahead (the safety check's)
     max_steps: int = 200  # turning steps a mission at most (20 s at 10 Hz)
     standing_speed: float = 0.05  # [m/s] faster than this (odometry): stop first, then turn
 
@@ -53,12 +52,10 @@ class Recovery:
     """Decides each cycle whether the robot turns on the spot instead of halting."""
 
     def __init__(
-        self, settings: RecoverySettings | None = None, margin: float = 0.1,
-        escape_band: float = 0.15,
-    ):  # fmt: skip
+        self, settings: RecoverySettings | None = None, safety: SafetySettings | None = None
+    ):
         self.settings = settings or RecoverySettings()
-        self.margin = margin  # [m] beyond the collision distance, as the look-ahead keeps
-        self.escape_band = escape_band  # [m] as the look-ahead's (SafetySettings)
+        self.safety = safety or SafetySettings()  # the look-ahead its turn must pass
         self.turning = False
         self.steps = 0  # turning steps taken this mission
         self._stopping = False  # the last answer was STOP_FIRST
@@ -95,6 +92,7 @@ class Recovery:
     def _safe(self, core: NavCore, action: np.ndarray) -> bool:
         """The turn held over the horizon passes the safety check's look-ahead: no collision,
         never closer to anything than the robot is (from inside the escape band: no closer)."""
-        steps = max(1, int(round(self.settings.horizon_s / core.config.dt)))
+        sf = self.safety
+        steps = max(1, int(round(sf.horizon_s / core.config.dt)))
         turn = action.reshape(1, 2)
-        return lookahead(core, lambda obs: turn, steps, self.margin, self.escape_band).risk is None
+        return lookahead(core, lambda obs: turn, steps, sf.margin, sf.escape_band).risk is None

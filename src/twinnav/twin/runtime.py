@@ -188,12 +188,12 @@ class TwinRuntime:
         if st.recovery not in RECOVERIES:
             raise ValueError(f"recovery must be one of {RECOVERIES}, got {st.recovery!r}")
         self.recovery = (  # the spin recovery (with a planner only: it turns towards the path)
-            Recovery(st.turn, st.safety.margin, st.safety.escape_band)
+            Recovery(st.turn, st.safety)
             if self.navigator is not None and st.recovery == "spin"
             else None
         )
         self.approach = (  # the final approach (with a planner only, as the spin recovery)
-            Approach(self.goal, st.final, st.safety.margin, st.safety.escape_band)
+            Approach(self.goal, st.final, st.safety)
             if self.navigator is not None and st.approach
             else None
         )

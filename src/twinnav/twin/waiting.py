@@ -114,6 +114,11 @@ class Waiter:
         if self.since is not None:
             self.total_s += dt
 
+    def _begin(self, now: float) -> None:
+        """A wait begins at mission time ``now`` [s]."""
+        self.since, self._length = now, 0.0
+        self.waits += 1
+
     def end(self, now: float, resolved: bool) -> float:
         """The wait is over (resolved: the look-ahead is safe again); its length [s]."""
         if self.since is None:
@@ -154,19 +159,9 @@ class Waiter:
         if causes and all(m.speed < s.stopped_speed for m in causes):
             return None
         core = self._hold_world(twin)
-        stand = _constant(core, 0.0)
-        saved = core.wheels[0].copy(), core.prev_action[0].copy()
-        core.set_wheels(0, 0.0, 0.0)
-        core.prev_action[0] = stand(core.obs[0])
-        try:
-            steps = max(1, int(round(s.timeout_s / dt)))
-            sf = self.safety
-            safe = lookahead(core, stand, steps, sf.margin, sf.escape_band).risk is None
-        finally:
-            core.wheels[0], core.prev_action[0] = saved
-        if safe:
-            self.since, self._length = now, 0.0
-            self.waits += 1
+        steps = max(1, int(round(s.timeout_s / dt)))
+        if self._keeps_floor(core, _constant(core, 0.0), steps, estop=True):  # standing
+            self._begin(now)
             return WaitDecision(True, f"waiting for a mover to pass ({verdict.risk})", (0.0, 0.0))
         if any(_coming_at(m, core.poses[0]) for m in causes):
             return None  # waiting only lets it come on: the robot drives on, the policy evades
@@ -206,8 +201,7 @@ class Waiter:
                                 unsafe_hold=core.config.has_drive_train or rolling)  # fmt: skip
         how, twist = found
         if self.since is None:
-            self.since, self._length = now, 0.0
-            self.waits += 1
+            self._begin(now)
         return WaitDecision(True, f"{how} for a mover to pass ({verdict.risk})", twist)
 
     # -- the checks ------------------------------------------------------------------------------
@@ -224,22 +218,27 @@ class Waiter:
     def _safe_hold(self, core: NavCore, steps: int, causes: list):
         """The first hold whose rollout keeps the floor: (what it is, in words; its twist now),
         or None if none does."""
-        sf = self.safety
         for how, policy, estop in self._holds(core, causes):
-            saved = core.wheels[0].copy(), core.prev_action[0].copy()
-            if estop:  # standing is the e-stop (TwinRuntime._hold): the wheels and the
-                core.set_wheels(0, 0.0, 0.0)  # command in flight are zero at once
-                core.prev_action[0] = policy(core.obs[0])
-            try:
-                safe = lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is None
-            finally:
-                core.wheels[0], core.prev_action[0] = saved
-            if safe:
+            if self._keeps_floor(core, policy, steps, estop):
                 if estop:  # exactly zero: the runtime e-stops on it (the action's round trip
                     return how, (0.0, 0.0)  # gives -7e-9 m/s: a ramped stop that rolls on)
                 v, om = core.config.action_to_twist(np.asarray(policy(core.obs[0])))
                 return how, (float(v), float(om))
         return None
+
+    def _keeps_floor(self, core: NavCore, policy, steps: int, estop: bool) -> bool:
+        """Does the hold ``policy`` keep the look-ahead's floor over ``steps``? ``estop``:
+        standing is the e-stop (TwinRuntime._hold), so the wheels and the command in flight
+        are zero at once. ``core`` is restored exactly."""
+        sf = self.safety
+        saved = core.wheels[0].copy(), core.prev_action[0].copy()
+        if estop:
+            core.set_wheels(0, 0.0, 0.0)
+            core.prev_action[0] = policy(core.obs[0])
+        try:
+            return lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is None
+        finally:
+            core.wheels[0], core.prev_action[0] = saved
 
     def _holds(self, core: NavCore, causes: list):
         """The holds in the order they are tried, each (in words, policy, held as the e-stop):
