@@ -397,7 +397,8 @@ class TwinRuntime:
                 if wait.wait:
                     return self._hold(wait.reason, wait.twist)
         if verdict.risk is None and self.modes.mode == Mode.AUTONOMOUS:
-            early = self.waiter.ahead(self.twin, self._policy, self.clock, dt)
+            early = self.waiter.ahead(self.twin, self._policy, self.clock, dt,
+                                       armed=self.safety.clearance_armed)  # fmt: skip
             if early is not None:  # a mover ahead beyond the look-ahead: stop while it helps
                 return self._hold(early.reason, early.twist)
         if verdict.risk is None:
