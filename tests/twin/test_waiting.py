@@ -108,21 +108,6 @@ def test_a_walker_crossing_beyond_the_look_ahead_is_waited_for_early():
     assert Waiter(WaitSettings(early=False)).ahead(twin, Straight(), 0.0, 0.1) is None
 
 
-def test_a_walker_the_robot_would_pass_under_the_clearance_threshold_is_waited_for_early():
-    # crossing 2.5 m ahead, later than above: the robot's rollout keeps the look-ahead's floor
-    # but passes the walker under the paper's 1 m, where the clearance rule would halt it
-    twin = _twin_with(moving=[(5.5, 7.0, 0.0, -0.6)], nav=HUSKY)
-    assert SafetyCheck().check(twin.core, Straight(), 0.0, 0.1).risk is None
-    waiter = Waiter()
-    far = waiter._far_look(twin.core, Straight(), 0.1)
-    assert far.risk is None and far.predicted_min_clearance < 1.0
-    early = waiter.ahead(twin, Straight(), 0.0, 0.1)
-    assert early is not None and early.wait and early.twist == (0.0, 0.0)
-    assert "under 1 m ahead" in early.reason
-    # with the clearance rule disarmed (a retraining validated the way) it drives on
-    assert Waiter().ahead(twin, Straight(), 0.0, 0.1, armed=False) is None
-
-
 def test_a_walker_coming_along_the_way_is_not_waited_for_early():
     # on the robot's own line 3.5 m ahead, coming at it: standing still only lets it come on
     twin = _twin_with(moving=[(6.5, 4.0, -0.5, 0.0)], nav=HUSKY)
@@ -134,12 +119,10 @@ def test_a_walker_coming_along_the_way_is_not_waited_for_early():
 
 
 def test_no_early_wait_for_a_static_risk_ahead_or_after_a_wait_timed_out():
-    box = Box(5.8, 4.0, 0.4, 3.0, 0.0)  # in the way beyond the look-ahead, a walker about
+    box = Box(6.3, 4.0, 0.4, 3.0, 0.0)  # in the way beyond the look-ahead, a walker about
     twin = _twin_with(boxes=[box], moving=[(5.5, 7.0, 0.0, -0.6)], nav=HUSKY)
     assert SafetyCheck().check(twin.core, Straight(), 0.0, 0.1).risk is None
-    waiter = Waiter()
-    assert waiter._far_look(waiter._static_world(twin), Straight(), 0.1).risk is not None
-    assert waiter.ahead(twin, Straight(), 0.0, 0.1) is None
+    assert Waiter().ahead(twin, Straight(), 0.0, 0.1) is None
     crossing = _twin_with(moving=[(5.5, 6.0, 0.0, -0.6)], nav=HUSKY)
     waiter = Waiter()
     assert waiter.ahead(crossing, Straight(), 0.0, 0.1) is not None

@@ -397,8 +397,7 @@ class TwinRuntime:
                 if wait.wait:
                     return self._hold(wait.reason, wait.twist)
         if verdict.risk is None and self.modes.mode == Mode.AUTONOMOUS:
-            early = self.waiter.ahead(self.twin, self._policy, self.clock, dt,
-                                       armed=self.safety.clearance_armed)  # fmt: skip
+            early = self.waiter.ahead(self.twin, self._policy, self.clock, dt)
             if early is not None:  # a mover ahead beyond the look-ahead: stop while it helps
                 return self._hold(early.reason, early.twist)
         if verdict.risk is None:

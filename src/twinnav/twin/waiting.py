@@ -137,37 +137,24 @@ class Waiter:
             return True  # a twin on instant wheels alone never sidesteps: nothing to undo
         return self._far_look(twin.core, policy, dt).risk is None
 
-    def ahead(self, twin, policy, now: float, dt: float, armed: bool = True) -> WaitDecision | None:
+    def ahead(self, twin, policy, now: float, dt: float) -> WaitDecision | None:
         """The early wait (``early``), for a robot the look-ahead lets drive on: where the
         policy's rollout over ``hold_horizon_s`` runs into a mover only (the same rollout
-        without movers is safe) -- or, while the clearance rule is ``armed``, takes the robot
-        under its threshold near a mover only -- and standing still lets every mover pass for
-        ``timeout_s`` (a walker crossing ahead; not one coming along the robot's way, which
-        standing only lets come on), the wait begins now; else None, and the robot drives on.
-        Not for ``timeout_s`` after a wait timed out (a walker pacing beside the way must not
-        hold the robot for good)."""
+        without movers is safe) and standing still lets every mover pass for ``timeout_s``
+        (a walker crossing ahead; not one coming along the robot's way, which standing only
+        lets come on), the wait begins now; else None, and the robot drives on. Not for
+        ``timeout_s`` after a wait timed out (a walker pacing beside the way must not hold
+        the robot for good)."""
         s = self.settings
         if not (s.enabled and s.early and twin.moving) or now < self._quiet_until:
             return None
         if not twin.core.config.has_drive_train and self.wheels is None:
             return None
         verdict = self._far_look(twin.core, policy, dt)
-        # the clearance rule fires the moment the robot is under its threshold, and a robot
-        # at speed that passes a walker that near is often past where standing lets it by
-        threshold = self.safety.retrain_clearance
-        near = armed and verdict.risk is None and verdict.predicted_min_clearance < threshold
-        if near and float(twin.core.clearance[0]) < threshold:
-            near = False  # the rule has fired already (or is about to): the usual judge's
-        if verdict.risk is None and not near:
+        if verdict.risk is None:
             return None
-        static = self._far_look(self._static_world(twin), policy, dt)
-        if static.risk is not None or (near and static.predicted_min_clearance < threshold):
+        if self._far_look(self._static_world(twin), policy, dt).risk is not None:
             return None  # a static risk ahead: the look-ahead meets it in its time
-        if near:
-            verdict = Verdict(
-                f"clearance {verdict.predicted_min_clearance:.2f} m under {threshold:g} m ahead",
-                verdict.path, verdict.predicted_min_clearance, False, Risk.CLEARANCE,
-            )  # fmt: skip
         causes = self._causes(twin, verdict)
         if causes and all(m.speed < s.stopped_speed for m in causes):
             return None
