@@ -119,10 +119,13 @@ def test_a_walker_coming_along_the_way_is_not_waited_for_early():
 
 
 def test_no_early_wait_for_a_static_risk_ahead_or_after_a_wait_timed_out():
-    box = Box(6.3, 4.0, 0.4, 3.0, 0.0)  # in the way beyond the look-ahead, a walker about
+    box = Box(5.8, 4.0, 0.4, 3.0, 0.0)  # in the way beyond the look-ahead, a walker about
     twin = _twin_with(boxes=[box], moving=[(5.5, 7.0, 0.0, -0.6)], nav=HUSKY)
     assert SafetyCheck().check(twin.core, Straight(), 0.0, 0.1).risk is None
-    assert Waiter().ahead(twin, Straight(), 0.0, 0.1) is None
+    waiter = Waiter()  # the 3 s rollout meets the box, with the walker and without it
+    assert waiter._far_look(twin.core, Straight(), 0.1).risk is not None
+    assert waiter._far_look(waiter._static_world(twin), Straight(), 0.1).risk is not None
+    assert waiter.ahead(twin, Straight(), 0.0, 0.1) is None
     crossing = _twin_with(moving=[(5.5, 6.0, 0.0, -0.6)], nav=HUSKY)
     waiter = Waiter()
     assert waiter.ahead(crossing, Straight(), 0.0, 0.1) is not None
