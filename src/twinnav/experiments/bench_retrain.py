@@ -108,9 +108,8 @@ def retrain_from(halt: dict, method: str, seed: int, settings=None):
     # validation keeps the safety check's margin, as in a mission
     safety = SafetySettings()
     retrainer = Retrainer(
-        agent, sampler, replay, priority, settings, seed, safety.margin, safety.escape_band,
-        (safety.stall_s, safety.stall_m),
-    )  # fmt: skip
+        agent, sampler, replay, priority, settings, seed, safety.margin, safety.escape_band
+    )
     return retrainer.run(source, human=human)
 
 

@@ -20,13 +20,7 @@ import numpy as np
 
 from twinnav.envs.core import NavCore
 from twinnav.twin.course import Course, CourseSettings
-from twinnav.twin.safety import (
-    ClearanceFloor,
-    MoverPush,
-    StallRule,
-    collision_threshold,
-    rollout_floor,
-)
+from twinnav.twin.safety import ClearanceFloor, MoverPush, collision_threshold, rollout_floor
 from twinnav.types import RetrainEnd
 
 
@@ -155,13 +149,10 @@ class Retrainer:
         seed: int = 0,
         margin: float = 0.0,
         escape_band: float = 0.0,
-        stall: tuple[float, float] = (0.0, 0.0),
     ):
         self.agent = agent
         self.margin = float(margin)  # [m] validation keeps this beyond the collision distance
         self.escape_band = float(escape_band)  # [m] how far inside it the robot may leave
-        # ([s], [m]) the safety check's stall rule, which validation applies too (0 s: off)
-        self.stall = (float(stall[0]), float(stall[1]))
         self.sampler = sampler
         self.replay = replay
         self.priority = priority
@@ -175,10 +166,7 @@ class Retrainer:
         """Deterministic rollout from the snapshot: (reached the goal, steps).
 
         With a ``margin`` the rollout must also keep that much beyond the collision distance, as
-        the safety check's look-ahead will demand of it once the robot moves again; with a
-        ``stall`` rule it must not stay within its distance of one spot for its time either (a
-        policy that crawls to a standstill and turns there for a minute "reaches" the goal on a
-        long enough rollout, and the robot would be halted for the stall on the way).
+        the safety check's look-ahead will demand of it once the robot moves again.
         """
         core = NavCore(source.scenarios[0], 1, source.config)
         core.restore(0, snap)
@@ -193,7 +181,6 @@ class Retrainer:
         core.set_collision_distance(threshold)
         closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
         self.last_rollout = (closest, states)
-        stall = StallRule(*self.stall)
         for k in range(int(core.max_steps[0])):
             push.before()
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
@@ -202,9 +189,6 @@ class Retrainer:
                 return False, k + 1
             if term[0] or trunc[0]:
                 return bool(reached[0]), k + 1
-            x, y = float(core.poses[0, 0]), float(core.poses[0, 1])
-            if stall.update((k + 1) * core.config.dt, x, y) is not None:
-                return False, k + 1
             if float(core.goal_distance[0]) < closest:
                 closest = float(core.goal_distance[0])
                 self.last_rollout = (closest, states)

@@ -261,8 +261,7 @@ class TwinRuntime:
         sampler, replay, priority = buffers
         st = self.settings
         return Retrainer(agent, sampler, replay, priority, st.retrain, seed,
-                         st.safety.margin, st.safety.escape_band,
-                         (st.safety.stall_s, st.safety.stall_m))  # fmt: skip
+                         st.safety.margin, st.safety.escape_band)  # fmt: skip
 
     def _event(self, kind, message: str) -> None:
         self.events.append({"time_s": round(self.clock, 2), "kind": str(kind), "message": message})
