@@ -168,14 +168,6 @@ class Waiter:
         wait = self.judge(twin, verdict, policy, now, dt)  # a crossing mover: yield as usual
         return wait if wait.wait else None
 
-    def drives_past(self, verdict: Verdict) -> bool:
-        """For a risk from movers only where no hold keeps the floor (``judge``'s
-        ``unsafe_hold``): may the policy drive on? For a clearance under the threshold, yes --
-        the policy's look-ahead passed (a clearance risk is only judged after it), so the robot
-        is passing a walker closer than the paper's 1 m, and stopping there would leave it in
-        the walker's way (every retraining episode from that halt ends at its first steps)."""
-        return self.settings.enabled and verdict.kind == Risk.CLEARANCE
-
     def _far_look(self, core: NavCore, policy, dt: float) -> Verdict:
         """The policy's rollout over the hold horizon, no mover taking any of the margin."""
         sf = self.safety
