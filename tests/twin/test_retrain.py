@@ -218,3 +218,38 @@ def test_the_operator_is_told_the_mode_and_the_pose_of_the_world_they_drive():
     assert seen and all(st["mode"] == "HUMAN" and st["driver"] == "human" for st in seen)
     start = core.poses[0]
     assert seen[0]["pose"] == pytest.approx(tuple(start), abs=0.2)  # world 0 began at the halt
+
+
+class Crawl(DriveAhead):
+    """Straight ahead at 0.07 m/s: it reaches a goal 3 m off in about 40 s, but it stays within
+    0.5 m of one spot for longer than the safety check's 6 s stall rule allows."""
+
+    def __init__(self):
+        super().__init__()
+        self.action = NavConfig().twist_to_action(0.07, 0.0)
+
+
+def test_after_a_halt_on_no_progress_validation_fails_a_policy_that_crawls():
+    robot, goal = (3.0, 4.0, 0.0), (6.0, 4.0)
+    sc = Scenario("open", 10.0, 8.0, robot, goal)
+    core = NavCore(sc, 1, NavConfig())
+    core.reset(0, Layout((), (), (), robot, goal))
+    agent = Crawl()
+    buffers = rehearsal_buffers(agent.td3, NavConfig(), steps=200)
+    lax = Retrainer(agent, *buffers)
+    reached, steps = lax.validate(core, core.snapshot(0))
+    assert reached and steps * NavConfig().dt > 30.0  # reaches it, but only after 30 s
+    strict = Retrainer(agent, *buffers, stall=(6.0, 0.5))
+    assert strict.validate(core, core.snapshot(0))[0]  # a halt for a risk: as before
+    strict._strict = True  # as in a run for a halt on no progress
+    reached, steps = strict.validate(core, core.snapshot(0))
+    assert not reached and steps * NavConfig().dt == pytest.approx(6.1, abs=0.15)
+    # a policy at walking pace keeps clear of the stall rule and is validated
+    agent.action = NavConfig().twist_to_action(0.5, 0.0)
+    assert strict.validate(core, core.snapshot(0))[0]
+    # a strict run of the crawl does not find that it "already reaches the goal"
+    agent.action = NavConfig().twist_to_action(0.07, 0.0)
+    strict.settings = RetrainSettings(max_updates=8, worlds=1, episode_steps=20)
+    result = strict.run(core, strict=True)
+    assert result.updates > 0 and "already reaches" not in result.reason
+    assert lax.run(core).reason == "the policy already reaches the goal from here"

@@ -108,8 +108,9 @@ def retrain_from(halt: dict, method: str, seed: int, settings=None):
     # validation keeps the safety check's margin, as in a mission
     safety = SafetySettings()
     retrainer = Retrainer(
-        agent, sampler, replay, priority, settings, seed, safety.margin, safety.escape_band
-    )
+        agent, sampler, replay, priority, settings, seed, safety.margin, safety.escape_band,
+        (safety.stall_s, safety.stall_m),
+    )  # fmt: skip
     return retrainer.run(source, human=human)
 
 

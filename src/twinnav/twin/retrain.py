@@ -20,7 +20,13 @@ import numpy as np
 
 from twinnav.envs.core import NavCore
 from twinnav.twin.course import Course, CourseSettings
-from twinnav.twin.safety import ClearanceFloor, MoverPush, collision_threshold, rollout_floor
+from twinnav.twin.safety import (
+    ClearanceFloor,
+    MoverPush,
+    StallRule,
+    collision_threshold,
+    rollout_floor,
+)
 from twinnav.types import RetrainEnd
 
 
@@ -149,10 +155,15 @@ class Retrainer:
         seed: int = 0,
         margin: float = 0.0,
         escape_band: float = 0.0,
+        stall: tuple[float, float] = (0.0, 0.0),
     ):
         self.agent = agent
         self.margin = float(margin)  # [m] validation keeps this beyond the collision distance
         self.escape_band = float(escape_band)  # [m] how far inside it the robot may leave
+        # ([s], [m]) the safety check's stall rule, which validation applies in a ``strict``
+        # run (a retraining for a halt on no progress); 0 s: never
+        self.stall = (float(stall[0]), float(stall[1]))
+        self._strict = False  # the present run's
         self.sampler = sampler
         self.replay = replay
         self.priority = priority
@@ -166,7 +177,11 @@ class Retrainer:
         """Deterministic rollout from the snapshot: (reached the goal, steps).
 
         With a ``margin`` the rollout must also keep that much beyond the collision distance, as
-        the safety check's look-ahead will demand of it once the robot moves again.
+        the safety check's look-ahead will demand of it once the robot moves again. In a
+        ``strict`` run it must not stay within the ``stall`` rule's distance of one spot for
+        its time either: the robot was halted because it made no progress, and a policy that
+        crawls to a standstill and turns there for a minute still "reaches" the goal on a 50 s
+        rollout.
         """
         core = NavCore(source.scenarios[0], 1, source.config)
         core.restore(0, snap)
@@ -181,6 +196,7 @@ class Retrainer:
         core.set_collision_distance(threshold)
         closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
         self.last_rollout = (closest, states)
+        stall = StallRule(*self.stall) if self._strict else StallRule(0.0, 0.0)
         for k in range(int(core.max_steps[0])):
             push.before()
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
@@ -189,6 +205,9 @@ class Retrainer:
                 return False, k + 1
             if term[0] or trunc[0]:
                 return bool(reached[0]), k + 1
+            x, y = float(core.poses[0, 0]), float(core.poses[0, 1])
+            if stall.update((k + 1) * core.config.dt, x, y) is not None:
+                return False, k + 1
             if float(core.goal_distance[0]) < closest:
                 closest = float(core.goal_distance[0])
                 self.last_rollout = (closest, states)
@@ -202,8 +221,17 @@ class Retrainer:
         human: HumanInput | None = None,
         on_status: Callable[[dict], None] | None = None,
         abort: Callable[[], str | None] | None = None,
+        strict: bool = False,
     ) -> RetrainResult:
-        """Retrain from world 0 of ``source`` until validated, aborted or out of budget."""
+        """Retrain from world 0 of ``source`` until validated, aborted or out of budget
+        (``strict``: its validations apply the stall rule, see :meth:`validate`)."""
+        self._strict = strict
+        try:
+            return self._run(source, human, on_status, abort)
+        finally:
+            self._strict = False
+
+    def _run(self, source, human, on_status, abort) -> RetrainResult:
         st = self._prepare(source, human)
         if isinstance(st, RetrainResult):
             return st

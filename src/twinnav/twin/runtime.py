@@ -124,6 +124,7 @@ def print_notice(message: str) -> None:
 @dataclass(frozen=True)
 class _Retrain:
     reason: str
+    kind: Risk | None = None
 
 
 @dataclass
@@ -261,7 +262,8 @@ class TwinRuntime:
         sampler, replay, priority = buffers
         st = self.settings
         return Retrainer(agent, sampler, replay, priority, st.retrain, seed,
-                         st.safety.margin, st.safety.escape_band)  # fmt: skip
+                         st.safety.margin, st.safety.escape_band,
+                         (st.safety.stall_s, st.safety.stall_m))  # fmt: skip
 
     def _event(self, kind, message: str) -> None:
         self.events.append({"time_s": round(self.clock, 2), "kind": str(kind), "message": message})
@@ -291,7 +293,7 @@ class TwinRuntime:
         with self._robot_lock:
             ended = self._cycle()
         if isinstance(ended, _Retrain):  # retraining never touches the robot: no lock held
-            return self._retrain(ended.reason)
+            return self._retrain(ended.reason, ended.kind)
         return ended
 
     def _halt(self, reason: str, in_wait: bool = False) -> None:
@@ -426,7 +428,7 @@ class TwinRuntime:
         learned = sum(1 for r in self.retrainings if r["episodes"] > 0)
         if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
             return Outcome.OPERATOR_NEEDED
-        return _Retrain(reason)
+        return _Retrain(reason, verdict.kind)
 
     def _brake(self, dt: float) -> bool:
         """May the e-stop for movers go on a cycle more, to be judged again (a robot still
@@ -520,7 +522,7 @@ class TwinRuntime:
 
     # -- retraining ------------------------------------------------------------------------------
 
-    def _retrain(self, reason: str) -> Outcome | None:
+    def _retrain(self, reason: str, kind: Risk | None = None) -> Outcome | None:
         t_halt = self.clock
         self.modes.to(Mode.RETRAINING, self.clock, reason)
         if self.twin.core.config.has_drive_train:
@@ -541,9 +543,10 @@ class TwinRuntime:
                 self.on_retrain_status(status)
 
         try:
-            result = self.retrainer.run(
-                self.twin.core, human=human, on_status=progress, abort=lambda: self.estopped
-            )
+            # a halt for no progress: the policy must not merely get there in the end
+            result = self.retrainer.run(self.twin.core, human=human, on_status=progress,
+                                        abort=lambda: self.estopped,
+                                        strict=kind == Risk.NO_PROGRESS)  # fmt: skip
         finally:
             self.retrain_status = None
         seconds = time.perf_counter() - t0

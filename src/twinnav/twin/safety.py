@@ -64,7 +64,7 @@ class SafetyCheck:
         self.clearance_armed = True
         self._best_distance = float("inf")
         self._best_time = 0.0
-        self._anchor: tuple[float, float, float] | None = None  # (time, x, y) of the stall rule
+        self._stall = StallRule(self.settings.stall_s, self.settings.stall_m)
 
     def reset_progress(self, now: float, distance: float) -> None:
         self._best_distance, self._best_time = distance, now
@@ -73,7 +73,7 @@ class SafetyCheck:
     def restart_stall(self) -> None:
         """The stall rule's clock from the next check: the robot holds still on purpose (a
         wait for a mover), which is not a stall."""
-        self._anchor = None
+        self._stall.restart()
 
     @property
     def best_distance(self) -> float:
@@ -122,21 +122,34 @@ class SafetyCheck:
             verdict.risk = f"no progress for {now - self._best_time:.0f} s"
             verdict.kind = Risk.NO_PROGRESS
             return verdict
-        stalled = self._stalled(now, float(core.poses[0, 0]), float(core.poses[0, 1]))
+        self._stall.seconds, self._stall.spot_m = s.stall_s, s.stall_m  # settings may change
+        stalled = self._stall.update(now, float(core.poses[0, 0]), float(core.poses[0, 1]))
         if stalled is not None:
             verdict.risk = f"stalled: within {s.stall_m:g} m of one spot for {stalled:.0f} s"
             verdict.kind = Risk.NO_PROGRESS
         return verdict
 
-    def _stalled(self, now: float, x: float, y: float) -> float | None:
-        """[s] how long the robot has stayed within ``stall_m`` of one spot, once that is over
-        ``stall_s``; else None. The spot moves on whenever the robot leaves it."""
-        s = self.settings
+
+class StallRule:
+    """The stall rule: how long the robot has stayed within ``spot_m`` of one spot, once that
+    is over ``seconds`` (0: never); the spot moves on whenever the robot leaves it. The safety
+    check applies it to the robot, retraining's validation to its rollout (a policy that would
+    crawl on the spot is not one the twin may hand the robot back to)."""
+
+    def __init__(self, seconds: float, spot_m: float):
+        self.seconds, self.spot_m = float(seconds), float(spot_m)
+        self._anchor: tuple[float, float, float] | None = None  # (time, x, y)
+
+    def restart(self) -> None:
+        self._anchor = None
+
+    def update(self, now: float, x: float, y: float) -> float | None:
+        """[s] the time spent within ``spot_m`` of the spot, once over ``seconds``; else None."""
         a = self._anchor
-        if a is None or (x - a[1]) ** 2 + (y - a[2]) ** 2 > s.stall_m**2:
+        if a is None or (x - a[1]) ** 2 + (y - a[2]) ** 2 > self.spot_m**2:
             self._anchor = (now, x, y)
             return None
-        if s.stall_s > 0 and now - a[0] > s.stall_s:
+        if self.seconds > 0 and now - a[0] > self.seconds:
             return now - a[0]
         return None
 
