@@ -241,12 +241,11 @@ def test_after_a_halt_on_no_progress_validation_fails_a_policy_that_crawls():
     assert reached and steps * NavConfig().dt > 30.0  # reaches it, but only after 30 s
     strict = Retrainer(agent, *buffers, stall=(6.0, 0.5))
     assert strict.validate(core, core.snapshot(0))[0]  # a halt for a risk: as before
-    strict._strict = True  # as in a run for a halt on no progress
-    reached, steps = strict.validate(core, core.snapshot(0))
+    reached, steps = strict.validate(core, core.snapshot(0), strict=True)  # no progress
     assert not reached and steps * NavConfig().dt == pytest.approx(6.1, abs=0.15)
     # a policy at walking pace keeps clear of the stall rule and is validated
     agent.action = NavConfig().twist_to_action(0.5, 0.0)
-    assert strict.validate(core, core.snapshot(0))[0]
+    assert strict.validate(core, core.snapshot(0), strict=True)[0]
     # a strict run of the crawl does not find that it "already reaches the goal"
     agent.action = NavConfig().twist_to_action(0.07, 0.0)
     strict.settings = RetrainSettings(max_updates=8, worlds=1, episode_steps=20)

@@ -173,15 +173,15 @@ class Retrainer:
         # the latest validation rollout: the closest it came to the goal [m], states along it
         self.last_rollout: tuple[float, list[dict]] = (float("inf"), [])
 
-    def validate(self, source: NavCore, snap: dict) -> tuple[bool, int]:
+    def validate(self, source: NavCore, snap: dict, strict: bool | None = None) -> tuple[bool, int]:
         """Deterministic rollout from the snapshot: (reached the goal, steps).
 
         With a ``margin`` the rollout must also keep that much beyond the collision distance, as
         the safety check's look-ahead will demand of it once the robot moves again. In a
-        ``strict`` run it must not stay within the ``stall`` rule's distance of one spot for
-        its time either: the robot was halted because it made no progress, and a policy that
-        crawls to a standstill and turns there for a minute still "reaches" the goal on a 50 s
-        rollout.
+        ``strict`` run (or with ``strict`` True) it must not stay within the ``stall`` rule's
+        distance of one spot for its time either: the robot was halted because it made no
+        progress, and a policy that crawls to a standstill and turns there for a minute still
+        "reaches" the goal on a 50 s rollout.
         """
         core = NavCore(source.scenarios[0], 1, source.config)
         core.restore(0, snap)
@@ -196,7 +196,8 @@ class Retrainer:
         core.set_collision_distance(threshold)
         closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
         self.last_rollout = (closest, states)
-        stall = StallRule(*self.stall) if self._strict else StallRule(0.0, 0.0)
+        strict = self._strict if strict is None else strict
+        stall = StallRule(*self.stall) if strict else StallRule(0.0, 0.0)
         for k in range(int(core.max_steps[0])):
             push.before()
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
