@@ -129,6 +129,32 @@ def test_a_robot_dithering_on_one_spot_is_halted_as_stalled_long_before_no_progr
     assert result.outcome == "operator-needed" and result.physical_collisions == 0
 
 
+def test_a_halt_on_no_progress_retrains_strictly_and_a_collision_risk_does_not():
+    """The retraining after a stall halt validates with the stall rule (``strict``); the one
+    after the look-ahead's risk validates as before."""
+    from twinnav.twin.retrain import RetrainResult
+
+    def first_retraining(policy, scenario):
+        sc = load_scenario(scenario)
+        st = TwinSettings(method="td3dt", max_steps=150, max_retrainings=1)
+        rt = TwinRuntime(SimulatedRobot(sc, "ideal", seed=0), sc.width, sc.height, sc.goal,
+                         policy, st, buffers=(None, None, None))  # fmt: skip
+        asked = []
+
+        def run(source, human=None, on_status=None, abort=None, strict=False):
+            asked.append(strict)  # and no retraining: the mission ends for an operator
+            return RetrainResult(False, 0, 0, 0.0, 0, 0, "not retrained in this test")
+
+        rt.retrainer.run = run
+        result = rt.run()
+        return asked, result.retrainings[0]["reason"]
+
+    asked, reason = first_retraining(DitherPolicy(), "test-static")
+    assert asked == [True] and reason.startswith("stalled")
+    asked, reason = first_retraining(FixedPolicy(1.0, 0.0), "test-close")
+    assert asked == [False] and "collision" in reason
+
+
 def test_the_stall_rule_spares_a_robot_that_drives_and_one_that_holds_for_a_mover():
     from twinnav.envs.core import NavCore
     from twinnav.twin.safety import SafetyCheck

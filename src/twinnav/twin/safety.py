@@ -133,8 +133,8 @@ class SafetyCheck:
 class StallRule:
     """The stall rule: how long the robot has stayed within ``spot_m`` of one spot, once that
     is over ``seconds`` (0: never); the spot moves on whenever the robot leaves it. The safety
-    check applies it to the robot, retraining's validation to its rollout (a policy that would
-    crawl on the spot is not one the twin may hand the robot back to)."""
+    check applies it to the robot; after a halt on no progress, retraining's validation applies
+    it to its rollout too (a policy that crawls on the spot is no way out of such a halt)."""
 
     def __init__(self, seconds: float, spot_m: float):
         self.seconds, self.spot_m = float(seconds), float(spot_m)
