@@ -63,22 +63,25 @@ def capture_halt(scenario, pre, seed: int, reality: str = "default"):
     """The first halt of a td3dt mission that needs learning, or None if it has none.
 
     Returns a dict: ``snapshot`` (the twin's world), ``scenario``, ``nav``, ``time_s`` (mission
-    time of the halt), ``reason``, ``clearance_m`` (the twin robot's clearance there) and ``state``
-    = (agent, sampler, replay, priority) as they were.
+    time of the halt), ``reason``, ``clearance_m`` (the twin robot's clearance there),
+    ``strict`` (a halt on no progress, whose retraining validates with the stall rule) and
+    ``state`` = (agent, sampler, replay, priority) as they were.
     """
     found: dict = {}
 
     def on_runtime(rt):
         original = rt.retrainer.run
 
-        def run(source, human=None, on_status=None, abort=None):
+        def run(source, human=None, on_status=None, abort=None, strict=False):
             snap = source.snapshot(0)
-            ok, _ = rt.retrainer.validate(source, snap)
+            ok, _ = rt.retrainer.validate(source, snap, strict=strict)
             if ok:  # nothing to learn here: let the mission go on
-                return original(source, human=human, on_status=on_status, abort=abort)
+                return original(source, human=human, on_status=on_status, abort=abort,
+                                strict=strict)  # fmt: skip
             r = rt.retrainer
             found.update(
                 snapshot=snap,
+                strict=strict,  # a halt on no progress: validated with the stall rule
                 scenario=source.scenarios[0],
                 nav=source.config,
                 time_s=rt.clock,
@@ -111,7 +114,7 @@ def retrain_from(halt: dict, method: str, seed: int, settings=None):
         agent, sampler, replay, priority, settings, seed, safety.margin, safety.escape_band,
         (safety.stall_s, safety.stall_m),
     )  # fmt: skip
-    return retrainer.run(source, human=human)
+    return retrainer.run(source, human=human, strict=halt.get("strict", False))
 
 
 def _warm_up(halt: dict) -> None:
