@@ -197,7 +197,7 @@ class Retrainer:
         closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
         self.last_rollout = (closest, states)
         strict = self._strict if strict is None else strict
-        stall = StallRule(*self.stall) if strict else StallRule(0.0, 0.0)
+        stall = StallRule() if strict else None
         for k in range(int(core.max_steps[0])):
             push.before()
             _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
@@ -206,9 +206,10 @@ class Retrainer:
                 return False, k + 1
             if term[0] or trunc[0]:
                 return bool(reached[0]), k + 1
-            x, y = float(core.poses[0, 0]), float(core.poses[0, 1])
-            if stall.update((k + 1) * core.config.dt, x, y) is not None:
-                return False, k + 1
+            if stall is not None:
+                x, y = float(core.poses[0, 0]), float(core.poses[0, 1])
+                if stall.update((k + 1) * core.config.dt, x, y, *self.stall) is not None:
+                    return False, k + 1
             if float(core.goal_distance[0]) < closest:
                 closest = float(core.goal_distance[0])
                 self.last_rollout = (closest, states)

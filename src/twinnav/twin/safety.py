@@ -64,7 +64,7 @@ class SafetyCheck:
         self.clearance_armed = True
         self._best_distance = float("inf")
         self._best_time = 0.0
-        self._stall = StallRule(self.settings.stall_s, self.settings.stall_m)
+        self._stall = StallRule()
 
     def reset_progress(self, now: float, distance: float) -> None:
         self._best_distance, self._best_time = distance, now
@@ -122,8 +122,8 @@ class SafetyCheck:
             verdict.risk = f"no progress for {now - self._best_time:.0f} s"
             verdict.kind = Risk.NO_PROGRESS
             return verdict
-        self._stall.seconds, self._stall.spot_m = s.stall_s, s.stall_m  # settings may change
-        stalled = self._stall.update(now, float(core.poses[0, 0]), float(core.poses[0, 1]))
+        x, y = float(core.poses[0, 0]), float(core.poses[0, 1])
+        stalled = self._stall.update(now, x, y, s.stall_s, s.stall_m)
         if stalled is not None:
             verdict.risk = f"stalled: within {s.stall_m:g} m of one spot for {stalled:.0f} s"
             verdict.kind = Risk.NO_PROGRESS
@@ -131,25 +131,25 @@ class SafetyCheck:
 
 
 class StallRule:
-    """The stall rule: how long the robot has stayed within ``spot_m`` of one spot, once that
-    is over ``seconds`` (0: never); the spot moves on whenever the robot leaves it. The safety
-    check applies it to the robot; after a halt on no progress, retraining's validation applies
-    it to its rollout too (a policy that crawls on the spot is no way out of such a halt)."""
+    """The stall rule's spot: how long the robot has stayed within ``spot_m`` of one spot, once
+    that is over ``seconds`` (0: never); the spot moves on whenever the robot leaves it. The
+    safety check applies it to the robot; after a halt on no progress, retraining's validation
+    applies it to its rollout too (a policy that crawls on the spot is no way out of such a
+    halt). Both pass ``SafetySettings.stall_s`` and ``stall_m``."""
 
-    def __init__(self, seconds: float, spot_m: float):
-        self.seconds, self.spot_m = float(seconds), float(spot_m)
+    def __init__(self):
         self._anchor: tuple[float, float, float] | None = None  # (time, x, y)
 
     def restart(self) -> None:
         self._anchor = None
 
-    def update(self, now: float, x: float, y: float) -> float | None:
+    def update(self, now: float, x: float, y: float, seconds: float, spot_m: float) -> float | None:
         """[s] the time spent within ``spot_m`` of the spot, once over ``seconds``; else None."""
         a = self._anchor
-        if a is None or (x - a[1]) ** 2 + (y - a[2]) ** 2 > self.spot_m**2:
+        if a is None or (x - a[1]) ** 2 + (y - a[2]) ** 2 > spot_m**2:
             self._anchor = (now, x, y)
             return None
-        if self.seconds > 0 and now - a[0] > self.seconds:
+        if seconds > 0 and now - a[0] > seconds:
             return now - a[0]
         return None
 
