@@ -194,11 +194,28 @@ def test_a_subgoal_is_never_nearer_than_min_subgoal_unless_it_is_the_goal():
     assert checked > 5
 
 
+def test_a_mover_sitting_on_a_mapped_wall_is_the_maps_and_a_walker_beside_it_is_not():
+    wall = Box(8.0, 7.0, 1.6, 0.3)  # a short wall piece, seen from above: its surface y = 7.15
+    nav = Navigator(W, H, GOAL, 0.7)
+    see(nav, (8.0, 10.0, -math.pi / 2), [wall])
+    assert nav.map.occupied().any()
+    # a circle fitted to the wall's end, its centre just behind the surface, "moving" along it
+    wall_end = track(8.6, 7.05, radius=0.67, vx=-0.22, moving=True)
+    walker = track(8.6, 7.15 + 0.35, radius=0.3, vx=-0.5, moving=True)  # 5 cm from the wall
+    loner = track(4.0, 12.0, radius=0.3, vy=0.5, moving=True)
+    assert nav.unmapped([wall_end, walker, loner]) == [walker, loner]
+    # the same circle off the map is a mover again: the map decides, not the fit's size alone
+    assert nav.unmapped([track(8.6, 3.0, radius=0.67, vx=-0.22, moving=True)]) != []
+    # a person-sized mover is never the map's, even on cells its own early returns left
+    on_cells = track(8.6, 7.1, radius=0.3, vx=-0.5, moving=True)
+    assert nav.unmapped([on_cells]) == [on_cells]
+
+
 def test_the_mirror_takes_confirmed_movers_and_the_returns_of_unconfirmed_fast_tracks():
     still = track(6.0, 7.5)
     walking = track(8.0, 7.5, vy=0.5, moving=True)
     early = track(6.0, 7.5, vx=0.6)  # fast and compact, not yet confirmed as moving
-    assert Navigator.unmapped([still, walking, early]) == [walking]
+    assert Navigator(W, H, GOAL, 0.7).unmapped([still, walking, early]) == [walking]
     # the early track's returns are not remembered, but this cycle's mirror has their cells
     nav = Navigator(W, H, GOAL, 0.7)
     see(nav, (3.0, 7.5, 0.0), circles=[Circle(6.0, 7.5, 0.3)], tracks=[early])

@@ -28,6 +28,9 @@ MIRROR_RANGE = 14.0  # [m] ... those whose nearest point lies within this of the
 # [m/s] a compact track this fast is treated as a mover for the map before it is confirmed
 MOVER_SPEED = 0.3
 MOVER_RADIUS = 0.6  # [m] the largest track radius counted as a possible mover
+# A confirmed mover larger than MOVER_RADIUS (whose returns the map folds in) with a cell the
+# map holds occupied this near its centre (a share of its radius) is the map's (Navigator.unmapped)
+CORE_SHARE = 0.5
 # A real lidar has spurious returns (dust; the ``default`` reality: 0.5 % of the beams) at random
 # ranges: one hit must not make a cell occupied. Two sweeps' hits on the same cell do.
 MAP_CONFIG = OccupancyConfig(occupied_above=1.2)
@@ -149,13 +152,36 @@ class Navigator:
                 self.tight.set_map(self.map.occupied())
         return changed
 
-    @staticmethod
-    def unmapped(tracks) -> list:
+    def unmapped(self, tracks) -> list:
         """The tracks the mirror takes beside the map's boxes: the confirmed movers. Static
         tracks are left out, the map holds what they saw cell by cell, where a fitted shape can
         be far off; fast tracks not yet confirmed come as the cells of their returns (in
-        :attr:`NavStep.boxes`)."""
-        return [t for t in tracks if t.is_moving]
+        :attr:`NavStep.boxes`). So is a "mover" larger than ``MOVER_RADIUS``, whose returns
+        the map folds in as static, with a cell the map holds occupied within ``CORE_SHARE`` of
+        its radius of its centre: the circle fitted to a long wall end whose seen part slides
+        sits on the wall (and its motion can pass the free-space test where beams graze the
+        corner); the mirror would have it twice, once moving into the free space beside it. A
+        person-sized mover is always mirrored: a walker's own returns from before it was
+        confirmed can leave cells under it."""
+        return [t for t in tracks if t.is_moving and not self._on_the_map(t)]
+
+    def _on_the_map(self, t) -> bool:
+        """Is ``t`` larger than ``MOVER_RADIUS`` and does the map hold a cell occupied within
+        ``CORE_SHARE`` of its radius of its centre?"""
+        if float(t.radius) <= MOVER_RADIUS:
+            return False
+        reach = CORE_SHARE * float(t.radius)
+        spec = self.map.spec
+        r0, c0 = spec.cell(t.x - reach, t.y - reach)
+        r1, c1 = spec.cell(t.x + reach, t.y + reach)
+        window = self.map.occupied()[r0 : r1 + 1, c0 : c1 + 1]
+        if not window.any():
+            return False
+        rows, cols = np.nonzero(window)
+        res = spec.resolution
+        dx = (c0 + cols + 0.5) * res - t.x
+        dy = (r0 + rows + 0.5) * res - t.y
+        return bool((np.hypot(dx, dy) <= reach).any())
 
     def step(self, pos: tuple[float, float], now: float) -> NavStep:
         """The subgoal, path and mirror boxes for a robot at ``pos`` [m] at time ``now`` [s]."""
