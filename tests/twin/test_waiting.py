@@ -50,7 +50,9 @@ def test_waiting_lies_between_autonomous_and_halted():
         m.to(Mode.WAITING, 10.0, "not from retraining")
 
 
-def _twin_with(circles=(), boxes=(), moving=(), pose=(3.0, 4.0, 0.0), nav=None) -> VirtualTwin:
+def _twin_with(
+    circles=(), boxes=(), moving=(), pose=(3.0, 4.0, 0.0), nav=None, speed=0.0
+) -> VirtualTwin:
     class T:  # a track as the tracker hands it to the mirror
         def __init__(self, **kw):
             self.__dict__.update(kw)
@@ -61,7 +63,7 @@ def _twin_with(circles=(), boxes=(), moving=(), pose=(3.0, 4.0, 0.0), nav=None) 
     tracks += [T(x=x, y=y, vx=vx, vy=vy, radius=0.3, kind="circle", is_moving=True)
                for x, y, vx, vy in moving]  # fmt: skip
     twin = VirtualTwin(12.0, 8.0, GOAL, nav or NavConfig())
-    twin.mirror(tracks, Odometry(0.0, *pose, 0.0, 0.0))
+    twin.mirror(tracks, Odometry(0.0, *pose, speed, 0.0))  # speed [m/s]: the robot rolls
     return twin
 
 
@@ -286,3 +288,58 @@ def test_a_walker_that_stops_in_the_way_is_not_waited_for_beyond_the_timeout(pre
     assert Mode.WAITING in _modes(rep)
     assert max(_waits(rep)) <= st.wait.timeout_s + 0.2  # halted, retrained or went round it
     assert rep.waiting_time_s <= rep.waits * (st.wait.timeout_s + 0.2)
+
+
+class Ahead:
+    """A policy that drives straight ahead at the Husky's top speed."""
+
+    def __call__(self, obs):
+        return NavConfig().twist_to_action(1.0, 0.0)
+
+
+def _passing(nav: NavConfig) -> VirtualTwin:
+    """The robot at 1 m/s passing ahead of a walker crossing its way (test-dynamic seed 1 at
+    9.7 s): 0.9 m off it, under the paper's 1 m; the walker comes on at 0.5 m/s."""
+    return _twin_with(moving=[(7.0, 5.12, 0.0, -0.5)], pose=(6.7, 3.8, -0.25), nav=nav,
+                      speed=1.0)  # fmt: skip
+
+
+def test_a_robot_passing_a_walker_under_the_threshold_drives_on_where_no_hold_is_safe():
+    check = SafetyCheck()
+    twin = _passing(HUSKY)
+    assert check.settings.retrain_clearance - 0.15 < twin.clearance < 1.0
+    verdict = check.check(twin.core, Ahead(), 0.0, 0.1)
+    assert verdict.kind == Risk.CLEARANCE  # the look-ahead passed: only the 1 m rule fires
+    assert verdict.predicted_min_clearance > NavConfig().collision_distance
+    waiter = Waiter()
+    decision = waiter.judge(twin, verdict, Ahead(), 0.0, 0.1)
+    assert not decision.wait and decision.unsafe_hold  # standing there is walked into
+    assert waiter.drives_past(twin, verdict)  # so the robot drives on past the walker
+    # never for a predicted collision, nor where waiting is off
+    near = Verdict("predicted collision in 0.4 s", [], 0.6, False, Risk.PREDICTED_COLLISION)
+    assert not waiter.drives_past(twin, near)
+    assert not Waiter(WaitSettings(enabled=False)).drives_past(twin, verdict)
+    # the paper's twin on instant wheels cannot tell how the ramped robot gets past: it halts
+    instant = _passing(NavConfig())
+    verdict = check.check(instant.core, Ahead(), 0.0, 0.1)
+    assert verdict.kind == Risk.CLEARANCE
+    assert not Waiter(wheels=HUSKY).drives_past(instant, verdict)
+
+
+def test_the_planner_twin_drives_on_past_a_walker_it_would_have_halted_in_front_of(pre):
+    """test-dynamic seed 1: at 9.7 s the clearance rule fired from a walker the robot was
+    passing, and the halt left it in the walker's way (every retraining episode from there
+    ended within four steps: 4,000 updates, operator needed). Now it drives on."""
+    from twinnav.experiments.missions import MissionHooks, run_mission
+
+    seen = {}
+    hooks = MissionHooks(on_runtime=lambda rt: seen.update(rt=rt))
+    st = TwinSettings(planner="astar", max_steps=130)
+    rep = run_mission("test-dynamic", "td3dt", pre, reality="default", seed=1, settings=st,
+                      hooks=hooks)  # fmt: skip
+    passed = [e for e in seen["rt"].events if "driving on past it" in e["message"]]
+    assert passed, [e["message"] for e in seen["rt"].events]
+    t = passed[0]["time_s"]
+    assert not [r for r in rep.retrainings if r["time_s"] <= t + 1.0]
+    assert rep.physical_collisions == 0
+    assert rep.min_clearance_m > NavConfig().collision_distance

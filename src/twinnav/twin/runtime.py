@@ -220,6 +220,7 @@ class TwinRuntime:
         self.last_odom: Odometry | None = None
         self.command = (0.0, 0.0)
         self._braked = 0  # cycles e-stopped for movers no hold could avoid (then judged again)
+        self._passing = False  # driving on past a mover under the clearance threshold (said once)
         self._unsaid: str | None = None  # the present wait's notice, until its second cycle
         self.estopped: str | None = None  # reason, while an emergency stop holds the robot
         self._robot_lock = threading.RLock()  # the robot is driven by one thread at a time
@@ -403,10 +404,17 @@ class TwinRuntime:
             if early is not None:  # a mover ahead beyond the look-ahead: stop while it helps
                 return self._hold(early.reason, early.twist)
         if verdict.risk is None:
+            self._passing = False
             return self._resume()
         wait = self.waiter.judge(self.twin, verdict, self._policy, self.clock, dt)
         if wait.wait:
             return self._hold(wait.reason, wait.twist)
+        if (
+            wait.unsafe_hold
+            and self.waiter.drives_past(self.twin, verdict)
+            and self.modes.mode in (Mode.AUTONOMOUS, Mode.WAITING)
+        ):
+            return self._drive_past(verdict)
         if wait.unsafe_hold and self._brake(dt):
             # only movers at risk, and no hold keeps the floor from the present speed: the
             # e-stop now, and the judgement again every cycle while the robot brakes and once
@@ -429,6 +437,19 @@ class TwinRuntime:
         if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
             return Outcome.OPERATOR_NEEDED
         return _Retrain(reason, verdict.kind)
+
+    def _drive_past(self, verdict: Verdict) -> Outcome | None:
+        """Under the clearance threshold near a mover, where no hold keeps the floor and the
+        policy's look-ahead does: its action (a wait ends here, unresolved); said once."""
+        if not self._passing:
+            self._event(Mode.AUTONOMOUS, f"{verdict.risk}, from a mover that stopping would "
+                                         "not let by: driving on past it")  # fmt: skip
+        self._passing = True
+        if self.modes.mode == Mode.WAITING:
+            self.waiter.end(self.clock, resolved=False)
+            self._unsaid = None
+            self.modes.to(Mode.AUTONOMOUS, self.clock, "driving on past a mover")
+        return self._resume()
 
     def _brake(self, dt: float) -> bool:
         """May the e-stop for movers go on a cycle more, to be judged again (a robot still

@@ -33,6 +33,12 @@ pass for ``timeout_s`` (else, for a mover that is not coming straight at the rob
 above are judged): a robot at 1 m/s that first sees a walker 1.5 s ahead is often past the
 point where standing lets it by.
 
+Where the clearance rule alone fires, from movers only, and no hold keeps the floor,
+:meth:`Waiter.drives_past` lets the policy's action (its look-ahead passed) drive on: the robot
+is passing a walker under the paper's 1 m, and a halt would leave it standing in the walker's
+way. Only in a twin that models the robot's drive train (on instant wheels the paper's rule
+halts).
+
 The runtime re-checks the policy's look-ahead every cycle while WAITING and resumes AUTONOMOUS
 the first time it is safe over the hold horizon too (:meth:`Waiter.clear`), or safe for the
 look-ahead where no hold keeps the floor any more; when :meth:`Waiter.judge` says no more, it
@@ -167,6 +173,20 @@ class Waiter:
             return None  # waiting only lets it come on: the robot drives on, the policy evades
         wait = self.judge(twin, verdict, policy, now, dt)  # a crossing mover: yield as usual
         return wait if wait.wait else None
+
+    def drives_past(self, twin, verdict: Verdict) -> bool:
+        """For a risk from movers only where no hold keeps the floor (``judge``'s
+        ``unsafe_hold``): may the policy drive on? For a clearance under the threshold, yes --
+        the policy's look-ahead passed (a clearance risk is only judged after it), so the robot
+        is passing a walker closer than the paper's 1 m, and stopping there would leave it in
+        the walker's way (every retraining episode from that halt ends at its first steps). Only
+        in a twin that models the robot's own drive train: on instant wheels (the paper's twin)
+        the look-ahead cannot tell how the ramped robot gets past, and the paper's rule halts."""
+        return (
+            self.settings.enabled
+            and verdict.kind == Risk.CLEARANCE
+            and twin.core.config.has_drive_train
+        )
 
     def _far_look(self, core: NavCore, policy, dt: float) -> Verdict:
         """The policy's rollout over the hold horizon, no mover taking any of the margin."""
