@@ -50,7 +50,9 @@ class HumanInput(Protocol):
 class RetrainSettings:
     worlds: int = 8  # parallel episodes from the snapshot
     max_episodes: int = 400  # experience budget, in full-length episodes of all agent worlds
-    max_updates: int = 4000  # gradient updates: the budget (no clock: the same on any machine)
+    # gradient updates: the budget (no clock: the same on any machine); 8,000 is what the paper's
+    # 60 s bought on our 2-core machine (about 145 a second, 8 worlds stepping beside them)
+    max_updates: int = 8000
     max_seconds: float = 300.0  # [s] wall clock: only an outer safety cap, reported if it bites
     episode_steps: int = 250  # steps per retraining episode (25 s of robot time)
     noise: float = 0.3  # exploration std in action units
