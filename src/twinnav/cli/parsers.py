@@ -250,7 +250,8 @@ def add_reproduce(sub) -> None:
     )
     s.add_argument("--out", required=True, type=v.text, help="output folder")
     s.add_argument("--force", action="store_true", help="overwrite a report already in --out")
-    s.add_argument("--quick", action="store_true", help="1 seed, short retraining (2-6 min)")
+    quick = "1 seed (with --train: 3 min of training); about 2 min on 2 workers"
+    s.add_argument("--quick", action="store_true", help=quick)
     s.add_argument("--seeds", type=v.seeds, default=None, help="seeds per scenario (default 3)")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--pretrained", action="store_true", help="use the shipped model (default)")
