@@ -1,6 +1,7 @@
 """Retraining's budget counts updates and experience, not seconds: the same seeded retraining
 ends the same on an idle and on a loaded machine; wall time is only a reported outer cap."""
 
+import sys
 import threading
 
 import numpy as np
@@ -37,12 +38,17 @@ def _retrain(settings: RetrainSettings, busy: bool):
             x += 1
 
     worker = threading.Thread(target=spin, daemon=True)
+    switch = sys.getswitchinterval()
     if busy:
+        # the spinning thread takes the GIL for a whole switch interval (5 ms) each time the
+        # retraining lets go of it: a shorter one keeps the load and cuts the test's 2 min
+        sys.setswitchinterval(0.0002)
         worker.start()
     try:
         res = Retrainer(agent, *buffers, settings, seed=3, margin=0.1).run(_wall_ahead())
     finally:
         stop.set()
+        sys.setswitchinterval(switch)
     weights = np.concatenate([p.detach().numpy().ravel() for p in agent.actor.parameters()])
     return res, weights
 

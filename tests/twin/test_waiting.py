@@ -334,7 +334,8 @@ def test_the_planner_twin_drives_on_past_a_walker_it_would_have_halted_in_front_
 
     seen = {}
     hooks = MissionHooks(on_runtime=lambda rt: seen.update(rt=rt))
-    st = TwinSettings(planner="astar", max_steps=130)
+    # a small budget for what comes later (the wanderer at 23 s): only the first walker counts
+    st = TwinSettings(planner="astar", max_steps=130, retrain=RetrainSettings(max_updates=200))
     rep = run_mission("test-dynamic", "td3dt", pre, reality="default", seed=1, settings=st,
                       hooks=hooks)  # fmt: skip
     passed = [e for e in seen["rt"].events if "driving on past it" in e["message"]]
