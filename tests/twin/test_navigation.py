@@ -258,3 +258,43 @@ def test_with_a_planner_the_twin_sees_a_corner_as_the_map_holds_it():
     truth = robot.truth()["clearance"]
     # the map's cells: at most a cell closer than the truth, never farther (a safe error)
     assert truth - 0.1 <= rt.twin.clearance <= truth + 0.02
+
+
+def _dead_end_with_bump(bump: float, width: float = 2.0):
+    """A dead end ``width`` wide open to the right, the robot inside facing its closed end, the
+    goal beyond that end; ``bump`` [m]: a 0.6 m piece of one wall's face that stands that much
+    further in (as a face's returns spill into the cell before it)."""
+    lo, hi = 7.5 - width / 2, 7.5 + width / 2
+    walls = [Box(9.0, lo - 0.15, 6.0, 0.3), Box(9.0, hi + 0.15, 6.0, 0.3),
+             Box(5.85, 7.5, 0.3, width + 0.6)]  # fmt: skip
+    if bump > 0:
+        walls.append(Box(8.0, hi - bump / 2, 0.6, bump))
+    nav = Navigator(W, H, (2.0, 7.5), 0.7)
+    see(nav, (7.0, 7.5, math.pi), walls)
+    see(nav, (7.0, 7.5, 0.0), walls)
+    return nav, walls, nav.step((7.0, 7.5), now=1.0)
+
+
+def test_a_corridor_whose_wall_bulges_by_a_cell_still_leads_out_of_the_dead_end():
+    nav, walls, step = _dead_end_with_bump(0.04)
+    # 0.96 m from the bulge, less than the robot's own 1.0 m: neither the wide nor the tight
+    # planner may pass it from a start inside their inflation
+    assert nav.planner.path is None and nav.tight.path is None
+    # the escape planner keeps the look-ahead's floor to the cells' centres: out, then round
+    assert step.path is not None and step.path == nav.escape.path
+    assert step.subgoal[0] > 7.5 and max(p[0] for p in step.path) > 12.0
+    assert step.progress == pytest.approx(nav.remaining((7.0, 7.5)))
+    # and the wide planner takes over again once it has a way (the robot is out)
+    see(nav, (14.0, 7.5, math.pi), walls)
+    out = nav.step((14.0, 7.5), now=3.0)
+    assert out.path is not None and out.path == nav.planner.path
+
+
+def test_a_door_narrower_than_the_look_aheads_floor_stays_closed_to_every_planner():
+    wall = _wall_with([(6.75, 8.25)])  # a 1.5 m door: the robot needs 1.6 m
+    nav = Navigator(W, H, GOAL, 0.7)
+    for pose in ((5.0, 7.5, 0.0), (5.0, 3.0, 0.0), (5.0, 12.0, 0.0)):
+        see(nav, pose, wall)
+    step = nav.step((5.0, 7.5), now=1.0)
+    assert nav.planner.path is None and nav.tight.path is None and nav.escape.path is None
+    assert step.path is None and step.subgoal == GOAL

@@ -49,6 +49,11 @@ PATH_MARGIN = 0.05
 DETOUR_RATIO = 1.25
 DETOUR_SLACK = 2.0  # [m]
 BACK_SLACK = 1.0  # [m]
+# The planners' clearance is to an occupied cell's nearest corner (half a cell diagonal nearer
+# than its centre), the mirror's (and so the look-ahead's) to the cell's centre, where a return
+# lies on average. Where neither planner finds a way, the escape planner's margin is the tight
+# one's less this share of a cell: the look-ahead's floor, as the mirror measures it.
+ESCAPE_SHARE = 0.5 * math.sqrt(2.0)
 
 
 def is_mover(t) -> bool:
@@ -122,6 +127,14 @@ class Navigator:
         # inflation, the collision distance plus 0.1 m; the look-ahead still guards every step
         tight = PlannerConfig(collision_distance=collision_distance, margin=0.1)
         self.tight = GlobalPlanner(self.map.spec, tight) if tight.margin < cfg.margin else None
+        # where not even that way exists on the map's cells: the same floor measured as the
+        # mirror measures it, to the occupied cells' centres (ESCAPE_MARGIN); a wall face's
+        # returns spill into the cell before it, and a 2 m corridor the robot stands in the
+        # middle of read as closed to the tight planner a metre ahead of it
+        res = self.map.spec.resolution
+        escape = PlannerConfig(collision_distance=collision_distance,
+                               margin=max(0.0, tight.margin - ESCAPE_SHARE * res))  # fmt: skip
+        self.escape = GlobalPlanner(self.map.spec, escape) if self.tight is not None else None
         self._active = self.planner
         self.max_boxes, self.box_range = int(max_boxes), float(box_range)
         self._rects = np.empty((0, 4))  # the map's boxes (x, y, length, width), shrunk
@@ -148,8 +161,9 @@ class Navigator:
         )
         if changed:
             self.planner.set_map(self.map.occupied())
-            if self.tight is not None:
-                self.tight.set_map(self.map.occupied())
+            for fallback in (self.tight, self.escape):
+                if fallback is not None:
+                    fallback.set_map(self.map.occupied())
         return changed
 
     def unmapped(self, tracks) -> list:
@@ -209,7 +223,13 @@ class Navigator:
         tight = self.tight
         if ps.path is None:
             self._active = tight
-            return tight.step(here, self.goal, now)
+            pt = tight.step(here, self.goal, now)
+            if pt.path is None and self.escape is not None:
+                self._active = self.escape  # no way on the cells' corners: on their centres
+                return self.escape.step(here, self.goal, now)
+            return pt
+        if self._active is not self.planner:  # the wide planner has a way again
+            self._active = tight
         if self._active is tight:
             pt = tight.step(here, self.goal, now)
             if pt.path is None:
