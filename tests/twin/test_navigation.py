@@ -280,8 +280,8 @@ def test_a_corridor_whose_wall_bulges_by_a_cell_still_leads_out_of_the_dead_end(
     # 0.96 m from the bulge, less than the robot's own 1.0 m: neither the wide nor the tight
     # planner may pass it from a start inside their inflation
     assert nav.planner.path is None and nav.tight.path is None
-    # the escape planner keeps the look-ahead's floor to the cells' centres: out, then round
-    assert step.path is not None and step.path == nav.escape.path
+    # the centred planner keeps the look-ahead's floor to the cells' centres: out, then round
+    assert step.path is not None and step.path == nav.centred.path
     assert step.subgoal[0] > 7.5 and max(p[0] for p in step.path) > 12.0
     assert step.progress == pytest.approx(nav.remaining((7.0, 7.5)))
     # and the wide planner takes over again once it has a way (the robot is out)
@@ -296,5 +296,5 @@ def test_a_door_narrower_than_the_look_aheads_floor_stays_closed_to_every_planne
     for pose in ((5.0, 7.5, 0.0), (5.0, 3.0, 0.0), (5.0, 12.0, 0.0)):
         see(nav, pose, wall)
     step = nav.step((5.0, 7.5), now=1.0)
-    assert nav.planner.path is None and nav.tight.path is None and nav.escape.path is None
+    assert nav.planner.path is None and nav.tight.path is None and nav.centred.path is None
     assert step.path is None and step.subgoal == GOAL

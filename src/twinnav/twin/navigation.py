@@ -51,9 +51,9 @@ DETOUR_SLACK = 2.0  # [m]
 BACK_SLACK = 1.0  # [m]
 # The planners' clearance is to an occupied cell's nearest corner (half a cell diagonal nearer
 # than its centre), the mirror's (and so the look-ahead's) to the cell's centre, where a return
-# lies on average. Where neither planner finds a way, the escape planner's margin is the tight
+# lies on average. Where neither planner finds a way, the centred planner's margin is the tight
 # one's less this share of a cell: the look-ahead's floor, as the mirror measures it.
-ESCAPE_SHARE = 0.5 * math.sqrt(2.0)
+CENTRE_SHARE = 0.5 * math.sqrt(2.0)
 
 
 def is_mover(t) -> bool:
@@ -103,7 +103,8 @@ class Navigator:
     """The remembered map and the planner of one mission in a ``width`` x ``height`` arena; the
     path keeps ``keep_clearance`` (the safety check's clearance rule) plus PATH_MARGIN, at least
     ``collision_distance`` plus 0.1 m; where no such path exists, a second planner (``tight``)
-    looks for one that keeps only the collision distance plus 0.1 m."""
+    looks for one that keeps only the collision distance plus 0.1 m, and where that finds none
+    either, a third (``centred``) the same to the occupied cells' centres."""
 
     def __init__(
         self,
@@ -128,13 +129,13 @@ class Navigator:
         tight = PlannerConfig(collision_distance=collision_distance, margin=0.1)
         self.tight = GlobalPlanner(self.map.spec, tight) if tight.margin < cfg.margin else None
         # where not even that way exists on the map's cells: the same floor measured as the
-        # mirror measures it, to the occupied cells' centres (ESCAPE_MARGIN); a wall face's
+        # mirror measures it, to the occupied cells' centres (CENTRE_SHARE); a wall face's
         # returns spill into the cell before it, and a 2 m corridor the robot stands in the
         # middle of read as closed to the tight planner a metre ahead of it
         res = self.map.spec.resolution
-        escape = PlannerConfig(collision_distance=collision_distance,
-                               margin=max(0.0, tight.margin - ESCAPE_SHARE * res))  # fmt: skip
-        self.escape = GlobalPlanner(self.map.spec, escape) if self.tight is not None else None
+        centred = PlannerConfig(collision_distance=collision_distance,
+                                margin=max(0.0, tight.margin - CENTRE_SHARE * res))  # fmt: skip
+        self.centred = GlobalPlanner(self.map.spec, centred) if self.tight is not None else None
         self._active = self.planner
         self.max_boxes, self.box_range = int(max_boxes), float(box_range)
         self._rects = np.empty((0, 4))  # the map's boxes (x, y, length, width), shrunk
@@ -161,7 +162,7 @@ class Navigator:
         )
         if changed:
             self.planner.set_map(self.map.occupied())
-            for fallback in (self.tight, self.escape):
+            for fallback in (self.tight, self.centred):
                 if fallback is not None:
                     fallback.set_map(self.map.occupied())
         return changed
@@ -219,14 +220,15 @@ class Navigator:
         """The wide planner's step ``ps``, or the tight one's: where the wide has no path, or
         where its path is a detour against the tight one's (judged whenever either replans;
         DETOUR_RATIO, DETOUR_SLACK, BACK_SLACK). The tight planner runs each cycle only while
-        it is the one driven on; else it plans only when the wide one replans."""
+        it is the one driven on; else it plans only when the wide one replans. Where neither
+        has a way, the centred planner's step (CENTRE_SHARE), until one of them has one."""
         tight = self.tight
         if ps.path is None:
             self._active = tight
             pt = tight.step(here, self.goal, now)
-            if pt.path is None and self.escape is not None:
-                self._active = self.escape  # no way on the cells' corners: on their centres
-                return self.escape.step(here, self.goal, now)
+            if pt.path is None and self.centred is not None:
+                self._active = self.centred  # no way on the cells' corners: on their centres
+                return self.centred.step(here, self.goal, now)
             return pt
         if self._active is not self.planner:  # the wide planner has a way again
             self._active = tight
