@@ -22,15 +22,18 @@ _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 def read_named_yaml(
     name_or_path: str | Path, folder: str, builtins: Iterable[str], what: str,
-    error: Callable[[str, str, str], Exception],
+    error: Callable[[str, str, str], Exception], hint: str = "",
 ) -> tuple[Any, str]:  # fmt: skip
-    """(parsed document, source) of a built-in ``folder/NAME.yaml`` or of a YAML file's path."""
+    """(parsed document, source) of a built-in ``folder/NAME.yaml`` or of a YAML file's path
+    (``hint``: what else a name may be, for the message on an unknown one)."""
     text_path = str(name_or_path)
     path = Path(text_path)
     if not (path.suffix in (".yaml", ".yml") or "/" in text_path or _exists(path)):
         names = sorted(builtins)
         if text_path not in names:
-            raise error(text_path, "", f"no such built-in {what} (built-ins: {', '.join(names)})")
+            raise error(
+                text_path, "", f"no such built-in {what} (built-ins: {', '.join(names)}{hint})"
+            )
         res = resources.files("twinnav") / folder / f"{text_path}.yaml"
         source = f"built-in:{text_path}"
         return parse_yaml(res.read_text(encoding="utf-8"), source, error), source

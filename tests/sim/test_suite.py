@@ -77,6 +77,23 @@ def test_no_world_is_the_training_arena_or_a_built_in_scene(worlds):
         assert (sc.width, sc.height) != (20.0, 15.0)
 
 
+def test_a_suite_world_loads_by_the_name_its_report_gives_it(tmp_path, monkeypatch):
+    sc = load_scenario("suite-cul-de-sac-3-000")
+    want = suite_world("cul-de-sac", 0, 3)
+    assert sc.name == want.name == "suite-cul-de-sac-3-000"
+    assert (sc.robot, sc.goal, sc.obstacles) == (want.robot, want.goal, want.obstacles)
+    assert load_scenario("suite-head-on-1-7").dynamic == suite_world("head-on", 7, 1).dynamic
+    with pytest.raises(UserError, match="unknown suite family 'maze'"):
+        load_scenario("suite-maze-0-001")
+    # a file of that name is the file
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "suite-dense-0-001").write_text(
+        "name: mine\narena: {width: 10, height: 10}\nrobot: {x: 2, y: 2, yaw: 0}\n"
+        "goal: {x: 8, y: 8}\n"
+    )
+    assert load_scenario("suite-dense-0-001").name == "mine"
+
+
 def test_bad_requests_are_one_clear_error():
     with pytest.raises(UserError, match="unknown suite 'maze'"):
         suite_worlds("maze", 3)
