@@ -129,6 +129,29 @@ def test_a_robot_dithering_on_one_spot_is_halted_as_stalled_long_before_no_progr
     assert result.outcome == "operator-needed" and result.physical_collisions == 0
 
 
+def test_with_a_planner_a_replan_does_not_restart_the_stall_rule():
+    """A dithering robot's path to the goal grows and shrinks by the dither at every replan; a
+    replan does not move the robot, so the stall rule still halts it."""
+    import dataclasses
+
+    sc = load_scenario("test-static")
+    st = TwinSettings(method="td3dt", max_steps=150, max_retrainings=0, planner="astar")
+    rt = TwinRuntime(SimulatedRobot(sc, "ideal", seed=0), sc.width, sc.height, sc.goal,
+                     DitherPolicy(), st, buffers=(None, None, None))  # fmt: skip
+    plan, cycles = rt.navigator.step, []
+
+    def step(pos, now):  # every cycle a replan, the path 0.3 m longer every other one
+        cycles.append(now)
+        nav = plan(pos, now)
+        return dataclasses.replace(nav, replanned="map", progress=16.0 + 0.3 * (len(cycles) % 2))
+
+    rt.navigator.step = step
+    result = rt.run()
+    halts = [t for t in result.transitions if t.target == Mode.HALTED and t.time > 0.2]
+    assert halts and halts[0].reason.startswith("stalled"), halts
+    assert halts[0].time <= rt.safety.settings.stall_s + 2.0
+
+
 def test_a_halt_on_no_progress_retrains_strictly_and_a_collision_risk_does_not():
     """The retraining after a stall halt validates with the stall rule (``strict``); the one
     after the look-ahead's risk validates as before."""

@@ -472,7 +472,7 @@ class TwinRuntime:
                 self._event(Mode.AUTONOMOUS, f"the way is clear after waiting {waited:.1f} s: "
                                              "resuming, no retraining")  # fmt: skip
             self._unsaid = None
-            self.safety.reset_progress(self.clock, self.twin.goal_distance)
+            self.safety.reset_progress(self.clock, self._progress())
         elif self.modes.mode == Mode.HALTED:
             self.modes.to(Mode.AUTONOMOUS, self.clock, "fresh data, checks pass")
             self.safety.reset_progress(self.clock, self._progress())
@@ -510,14 +510,16 @@ class TwinRuntime:
 
     def _navigate(self, scan: Scan, seen_from: Odometry, odom: Odometry, tracks):
         """With a planner: fold the scan into the map, plan, pick the subgoal (else None). A
-        path grown longer than the best progress so far (the map showed a dead end) restarts
-        the no-progress clock from the new path's length."""
+        path grown longer than the best progress so far by more than the rule's ``progress_m``
+        (the map showed a dead end) restarts the no-progress clock from the new path's length;
+        the stall rule's clock runs on (a replan does not move the robot)."""
         if self.navigator is None:
             return None
         self.navigator.observe(scan, (seen_from.x, seen_from.y, seen_from.yaw), tracks)
         nav = self.navigator.step((odom.x, odom.y), float(scan.stamp))
-        if nav.replanned and nav.progress > self.safety.best_distance:
-            self.safety.reset_progress(self.clock, nav.progress)
+        grown = nav.progress - self.safety.best_distance
+        if nav.replanned and grown > self.safety.settings.progress_m:
+            self.safety.reset_progress(self.clock, nav.progress, stall=False)
         return nav
 
     def _progress(self) -> float:

@@ -66,9 +66,12 @@ class SafetyCheck:
         self._best_time = 0.0
         self._stall = StallRule()
 
-    def reset_progress(self, now: float, distance: float) -> None:
+    def reset_progress(self, now: float, distance: float, stall: bool = True) -> None:
+        """The no-progress rule counts from ``now`` and ``distance`` [m]; ``stall``: the stall
+        rule's clock restarts too (the robot held still on purpose, or was halted)."""
         self._best_distance, self._best_time = distance, now
-        self.restart_stall()
+        if stall:
+            self.restart_stall()
 
     def restart_stall(self) -> None:
         """The stall rule's clock from the next check: the robot holds still on purpose (a
