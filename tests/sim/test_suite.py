@@ -7,7 +7,7 @@ import pytest
 
 from twinnav.errors import UserError
 from twinnav.sim.geometry import clearance
-from twinnav.sim.scenario import builtin_names, load_scenario
+from twinnav.sim.scenario import builtin_names
 from twinnav.sim.suite import (
     GOAL_CLEARANCE,
     START_CLEARANCE,
@@ -17,6 +17,7 @@ from twinnav.sim.suite import (
     suite_world,
     suite_worlds,
 )
+from twinnav.sim.worlds import load_scenario
 
 FAMILIES = family_names()
 

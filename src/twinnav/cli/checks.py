@@ -14,7 +14,7 @@ from collections.abc import Iterable
 from twinnav.errors import UserError
 from twinnav.outputs import check_output_file, check_output_folder
 from twinnav.robots.reality import load_profile
-from twinnav.sim.scenario import load_scenario
+from twinnav.sim.worlds import load_scenario
 
 
 def check_outputs(args, files: Iterable[str] = (), folders: Iterable[str] = ()) -> None:

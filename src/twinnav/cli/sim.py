@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from twinnav.cli.checks import check_outputs, check_scenarios
 from twinnav.experiments.simrun import run_sim
-from twinnav.sim.scenario import builtin_names, load_scenario
+from twinnav.sim.scenario import builtin_names
+from twinnav.sim.worlds import load_scenario
 
 
 def scenarios(args) -> int:

@@ -43,7 +43,8 @@ from twinnav.envs.config import NavConfig
 from twinnav.envs.core import NavCore
 from twinnav.sim.layout import Layout, sample_layout
 from twinnav.sim.render import Frame, draw
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import Scenario
+from twinnav.sim.worlds import load_scenario
 
 
 def resolve_scenario(scenario: str | Scenario) -> Scenario:

@@ -16,7 +16,8 @@ import numpy as np
 from twinnav.envs.config import NavConfig
 from twinnav.envs.core import NavCore
 from twinnav.sim.layout import sample_layout
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import Scenario
+from twinnav.sim.worlds import load_scenario
 
 Policy = Callable[[np.ndarray], np.ndarray]  # obs (N, 24) -> actions (N, 2) in [-1, 1]
 

@@ -46,7 +46,7 @@ from twinnav.experiments.missions import MissionHooks, load_pretrained, run_miss
 from twinnav.human.operators import make_operator
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
-from twinnav.sim.scenario import load_scenario
+from twinnav.sim.worlds import load_scenario
 from twinnav.twin.course import CourseSettings
 from twinnav.twin.retrain import Retrainer, RetrainSettings
 from twinnav.twin.safety import SafetySettings, collision_threshold

@@ -16,7 +16,7 @@ from twinnav.experiments.pretrained import load_pretrained
 from twinnav.io import write_json
 from twinnav.outputs import check_output_file
 from twinnav.robots.simulated import SimulatedRobot
-from twinnav.sim.scenario import load_scenario
+from twinnav.sim.worlds import load_scenario
 from twinnav.twin.runtime import TwinRuntime, TwinSettings
 
 CYCLES = 600

@@ -43,7 +43,8 @@ from twinnav.io import write_json
 from twinnav.outputs import check_output_file
 from twinnav.robots.reality import load_profile
 from twinnav.robots.robot_sim import ros2_setup
-from twinnav.sim.scenario import Scenario, load_scenario, scenario_name
+from twinnav.sim.scenario import Scenario, scenario_name
+from twinnav.sim.worlds import load_scenario
 from twinnav.twin.modes import Mode
 from twinnav.twin.navigation import method_name
 from twinnav.twin.retrain import RetrainSettings

@@ -25,7 +25,7 @@ from twinnav.human.operators import make_operator
 from twinnav.io import write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
-from twinnav.sim.scenario import load_scenario
+from twinnav.sim.worlds import load_scenario
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings
 

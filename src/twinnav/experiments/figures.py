@@ -17,7 +17,8 @@ import numpy as np
 from twinnav.experiments.missions import DEFAULT_MODEL
 from twinnav.io import atomic_write
 from twinnav.sim.render import MARKERS, METHOD_COLOURS, Frame, draw, save_png
-from twinnav.sim.scenario import Box, Circle, Scenario, load_scenario, scenario_name
+from twinnav.sim.scenario import Box, Circle, Scenario, scenario_name
+from twinnav.sim.worlds import load_scenario
 
 __all__ = ["hex_colour", "paper_figures", "trajectory_frame"]
 

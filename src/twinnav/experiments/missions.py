@@ -32,7 +32,8 @@ from twinnav.experiments.rehearsal import (
     mission_buffers,
     rehearsal_buffers,
 )
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import Scenario
+from twinnav.sim.worlds import load_scenario
 from twinnav.twin.navigation import method_name, split_method
 from twinnav.twin.runtime import MissionResult, TwinRuntime, TwinSettings
 

@@ -42,7 +42,8 @@ from twinnav.human.operators import make_operator
 from twinnav.io import write_json, write_text
 from twinnav.outputs import check_report_folder
 from twinnav.robots.reality import load_profile
-from twinnav.sim.scenario import Scenario, load_scenario, scenario_name
+from twinnav.sim.scenario import Scenario, scenario_name
+from twinnav.sim.worlds import load_scenario
 from twinnav.twin.navigation import split_method
 from twinnav.twin.retrain import RetrainSettings
 from twinnav.twin.runtime import TwinSettings

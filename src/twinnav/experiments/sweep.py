@@ -49,7 +49,7 @@ from twinnav.experiments.execution import (
 from twinnav.experiments.missions import load_pretrained
 from twinnav.experiments.stats import mean_ci
 from twinnav.io import atomic_write, write_json, write_text
-from twinnav.sim.scenario import load_scenario
+from twinnav.sim.worlds import load_scenario
 from twinnav.yamlfiles import parse_yaml
 
 TASK = "twinnav.experiments.sweep:train_run_task"

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from twinnav.human.scripted import ScriptedOperator
 from twinnav.human.teleop import TeleopState
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import Scenario
+from twinnav.sim.worlds import load_scenario
 
 OPERATORS = ("scripted", "keyboard")
 

@@ -53,7 +53,8 @@ from twinnav.envs.config import NavConfig
 from twinnav.robots.base import Odometry, Scan
 from twinnav.robots.reality import RealityProfile, load_profile
 from twinnav.sim.layout import Layout, sample_layout
-from twinnav.sim.scenario import Scenario, load_scenario
+from twinnav.sim.scenario import Scenario
+from twinnav.sim.worlds import load_scenario
 
 HUSKY_V_MAX = 1.0  # [m/s] Clearpath A200 controller linear.x.max_velocity
 HUSKY_V_REVERSE = -1.0  # [m/s] linear.x.min_velocity: the controller reverses at full speed

@@ -28,7 +28,6 @@ by callers that ask for the file's fixed start.
 from __future__ import annotations
 
 import math
-import re
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -382,21 +381,10 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
-# a world of the public suite by the name its reports give it (twinnav.sim.suite)
-SUITE_NAME = re.compile(r"suite-(?P<family>[a-z]+(?:-[a-z]+)*)-(?P<seed>\d+)-(?P<index>\d+)")
-
-
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A built-in scenario by name, a world of the public suite by its name
-    (``suite-FAMILY-SEED-III``, as ``eval --suite`` reports it), or a YAML file by path
-    (raises :class:`ScenarioError`; an unknown suite family :class:`UserError`)."""
-    text = str(name_or_path)
-    suite = SUITE_NAME.fullmatch(text)
-    if suite is not None and not Path(text).exists():
-        from twinnav.sim.suite import suite_world  # the suite builds its worlds on this module
-
-        return suite_world(suite["family"], int(suite["index"]), int(suite["seed"]))
-    hint = "; or a suite world, suite-FAMILY-SEED-III"
+def load_scenario(name_or_path: str | Path, hint: str = "") -> Scenario:
+    """A built-in scenario by name, or a YAML file by path (raises :class:`ScenarioError`;
+    ``hint``: what else a name may be, for the message on an unknown one). A world of the
+    public suite by its name too: :func:`twinnav.sim.worlds.load_scenario`."""
     data, source = read_named_yaml(name_or_path, "scenarios", builtin_names(), "scenario",
                                    ScenarioError, hint)  # fmt: skip
     return parse_scenario(data, source)
