@@ -31,8 +31,9 @@ class Straight:
 def _mission(recovery: str, planner: str = "astar", steps: int = 300, retrainings: int = 0):
     sc = suite_world("cul-de-sac", WORLD, seed=0)  # 2.6 m wide, the robot facing its closed end
     robot = SimulatedRobot(sc, "ideal", seed=0)
+    # the spin alone: the path follower (tests/twin/test_follow.py) would turn it round too
     st = TwinSettings(method="td3dt", planner=planner, recovery=recovery, max_steps=steps,
-                      max_retrainings=retrainings)  # fmt: skip
+                      max_retrainings=retrainings, follow=False)  # fmt: skip
     rt = TwinRuntime(robot, sc.width, sc.height, sc.goal, Straight(), st,
                      buffers=(None, None, None), say=None)  # fmt: skip
     return sc, robot, rt, rt.run()
@@ -113,7 +114,9 @@ def test_a_robot_rolling_at_a_wall_is_stopped_before_it_turns(shipped_model):
     world = suite_world("doorway", 8, seed=0)
     # the twin's robot on the policy's instant wheels: its look-ahead misses the ramp (with the
     # physical robot's drive train, the default, the twin sees it coming and never gets there)
-    st = TwinSettings(planner="astar", max_steps=150, max_retrainings=1, drive_train="model")
+    # (the path follower off: with it the robot never comes to that halt)
+    st = TwinSettings(planner="astar", max_steps=150, max_retrainings=1, drive_train="model",
+                      follow=False)  # fmt: skip
     rep = run_mission(world, "td3dt", pre, seed=0, reality="default", settings=st)
     assert rep.physical_collisions == 0 and rep.min_clearance_m >= 0.7, rep.summary()
     stops = [t for t in rep.transitions if "stopping to turn on the spot" in str(t.reason)]

@@ -135,7 +135,9 @@ def test_with_a_planner_a_replan_does_not_restart_the_stall_rule():
     import dataclasses
 
     sc = load_scenario("test-static")
-    st = TwinSettings(method="td3dt", max_steps=150, max_retrainings=0, planner="astar")
+    # (the path follower off: it would drive the stalled robot on, tests/twin/test_follow.py)
+    st = TwinSettings(method="td3dt", max_steps=150, max_retrainings=0, planner="astar",
+                      follow=False)  # fmt: skip
     rt = TwinRuntime(SimulatedRobot(sc, "ideal", seed=0), sc.width, sc.height, sc.goal,
                      DitherPolicy(), st, buffers=(None, None, None))  # fmt: skip
     plan, cycles = rt.navigator.step, []

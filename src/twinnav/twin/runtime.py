@@ -22,6 +22,7 @@ import numpy as np
 from twinnav.envs.config import DRIVE_TRAINS, NavConfig
 from twinnav.robots.base import GroundTruth, KnownDriveTrain, Odometry, Robot, Scan, Stepped
 from twinnav.twin.approach import Approach, ApproachSettings
+from twinnav.twin.follow import Follower, FollowSettings
 from twinnav.twin.freespace import free_space_probe
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
@@ -67,6 +68,10 @@ class TwinSettings:
     # (twinnav.twin.approach); False: the policy alone
     approach: bool = True
     final: ApproachSettings = field(default_factory=ApproachSettings)
+    # with a planner: the twin follows the planned path itself where the policy's own action is
+    # a predicted collision of a static risk (twinnav.twin.follow); False: it halts
+    follow: bool = True
+    following: FollowSettings = field(default_factory=FollowSettings)
     safety: SafetySettings = field(default_factory=SafetySettings)
     retrain: RetrainSettings = field(default_factory=RetrainSettings)
     watch: WatchSettings = field(default_factory=WatchSettings)  # stale, lost, jumps
@@ -91,7 +96,8 @@ class MissionResult:
     waiting_time_s: float = 0.0  # [s] held in WAITING for movers to pass
     waits: int = 0  # waits begun ...
     waits_resolved: int = 0  # ... and those that ended with the way clear (no retraining)
-    recovery_steps: int = 0  # control steps the twin turned the robot on the spot (not the policy)
+    # control steps the twin turned the robot on the spot or followed the path (not the policy)
+    recovery_steps: int = 0
     approach_steps: int = 0  # control steps the twin steered onto the goal (not the policy)
 
 
@@ -198,6 +204,10 @@ class TwinRuntime:
             if self.navigator is not None and st.approach
             else None
         )
+        self.follower = (  # the path follower (with a planner only, as the spin recovery)
+            Follower(st.following, st.safety) if self.navigator is not None and st.follow else None
+        )
+        self._following = False  # the follower drove the last cycle
         self.safety = SafetyCheck(st.safety)
         # holds (stand, back off, sidestep) are judged on the robot's own wheels
         self.waiter = Waiter(st.wait, st.safety, self.nav.with_drive_train("robot", wheels))
@@ -427,6 +437,9 @@ class TwinRuntime:
             return None
         if turn is not None:
             return self._forward(turn)
+        follow = self._follow(verdict, nav)
+        if follow is not None:
+            return self._forward(follow)
         reason = verdict.risk
         if self.waiter.waiting:
             reason = f"{wait.reason} ({verdict.risk})"
@@ -463,6 +476,7 @@ class TwinRuntime:
     def _resume(self) -> Outcome | None:
         """The check passed: AUTONOMOUS (from a wait or a halt) and the policy's action."""
         self._braked = 0
+        self._following = False
         if self.recovery is not None:
             self.recovery.stop()
         if self.modes.mode == Mode.WAITING:
@@ -492,6 +506,21 @@ class TwinRuntime:
         if action is not None and not self.approach.said:
             self.approach.said = True
             self._event(Mode.AUTONOMOUS, "the policy circles the goal: the twin steers onto it")
+        return action
+
+    def _follow(self, verdict: Verdict, nav) -> np.ndarray | None:
+        """The path follower's action for this risk (None: halt as usual); said when it begins."""
+        if self.follower is None or self.waiter.waiting or nav is None:
+            return None
+        action = self.follower.action(self.twin.core, verdict.kind, nav.path)
+        if action is None:
+            self._following = False
+            return None
+        if self.modes.mode == Mode.HALTED:
+            self.modes.to(Mode.AUTONOMOUS, self.clock, "following the planned path")
+        if not self._following:
+            self._event(Mode.AUTONOMOUS, f"{verdict.risk}: the twin follows the planned path")
+        self._following = True
         return action
 
     def _turn(self, verdict: Verdict, nav) -> np.ndarray | str | None:
@@ -624,7 +653,8 @@ class TwinRuntime:
             list(self.modes.log), log.trajectory,
             log.pose_err if truth is not None else float("nan"), list(self.events), log.error,
             log.waiting_steps * st.control_dt, self.waiter.waits, self.waiter.resolved,
-            self.recovery.steps if self.recovery is not None else 0,
+            (self.recovery.steps if self.recovery is not None else 0)
+            + (self.follower.steps if self.follower is not None else 0),
             self.approach.steps if self.approach is not None else 0,
         )  # fmt: skip
 
