@@ -69,7 +69,8 @@ class TwinSettings:
     approach: bool = True
     final: ApproachSettings = field(default_factory=ApproachSettings)
     # with a planner: the twin follows the planned path itself where the policy's own action is
-    # a predicted collision of a static risk (twinnav.twin.follow); False: it halts
+    # a predicted collision of a static risk, or the robot makes no progress (a stall), while
+    # the risk lasts (twinnav.twin.follow); False: it halts
     follow: bool = True
     following: FollowSettings = field(default_factory=FollowSettings)
     safety: SafetySettings = field(default_factory=SafetySettings)
