@@ -57,6 +57,7 @@ import numpy as np
 
 from twinnav.human.keys import HAND_BACK_KEY, PAPER_ANGULAR, PAPER_LINEAR, key_table
 from twinnav.human.planner import DEFAULT_INFLATION, plan_path
+from twinnav.planning.polyline import arc_lengths, point_at, project
 from twinnav.sim.geometry import clearance
 
 COLLISION_DISTANCE = 0.7  # [m] the Husky's minimum collision distance (envs.config.NavConfig)
@@ -195,7 +196,7 @@ class ScriptedOperator:
             self._given = None
             return
         p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
-        self._given = (p, np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T)))))
+        self._given = (p, arc_lengths(p))
 
     # -- the control cycle -------------------------------------------------------------------------
 
@@ -347,28 +348,18 @@ class ScriptedOperator:
             self._path = self._cum = None  # no way found: head for the goal, carefully
             return
         self._path = np.asarray(path, dtype=np.float64)
-        seg = np.hypot(*np.diff(self._path, axis=0).T)
-        self._cum = np.concatenate(([0.0], np.cumsum(seg)))
+        self._cum = arc_lengths(self._path)
 
     def _distance_to_path(self, x: float, y: float) -> tuple[float, float]:
-        """Distance [m] from (x, y) to the path, and the arc length [m] of the nearest point."""
-        a, b = self._path[:-1], self._path[1:]
-        d = b - a
-        den = np.maximum((d * d).sum(axis=1), 1e-12)
-        t = np.clip(((x - a[:, 0]) * d[:, 0] + (y - a[:, 1]) * d[:, 1]) / den, 0.0, 1.0)
-        dist = np.hypot(a[:, 0] + t * d[:, 0] - x, a[:, 1] + t * d[:, 1] - y)
-        i = int(np.argmin(dist))
-        return float(dist[i]), float(self._cum[i] + t[i] * math.sqrt(den[i]))
+        """([m] distance to the path, [m] arc length of the nearest point on it)."""
+        return project(self._path, self._cum, x, y)
 
     def _target(self, x: float, y: float, goal: tuple[float, float]) -> tuple[float, float]:
         """The point to steer at: ``lookahead`` metres along the path past the robot."""
         if self._path is None:
             return goal
         _, s = self._distance_to_path(x, y)
-        s = min(s + self.lookahead, float(self._cum[-1]))
-        return float(np.interp(s, self._cum, self._path[:, 0])), float(
-            np.interp(s, self._cum, self._path[:, 1])
-        )
+        return point_at(self._path, self._cum, s + self.lookahead)
 
 
 def _wrap(a: float) -> float:

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from twinnav.envs.core import NavCore
+from twinnav.planning.polyline import arc_lengths, point_at, project
 from twinnav.sim.kernels import wrap_angle
 from twinnav.twin.safety import SafetySettings, lookahead
 from twinnav.types import Risk
@@ -69,43 +70,25 @@ class Follower:
         if self.steps >= s.max_steps:
             return None
         pts = np.asarray(path, dtype=np.float64)
+        cum = arc_lengths(pts)
         sf = self.safety
         steps = max(1, int(round(sf.horizon_s / core.config.dt)))
         for speed in s.speeds:
-            policy = _pursuit(core, pts, speed, s)
+            policy = _pursuit(core, pts, cum, speed, s)
             if lookahead(core, policy, steps, sf.margin, sf.escape_band).risk is None:
                 self.steps += 1
                 return policy(core.obs[0])
         return None
 
 
-def _pursuit(core: NavCore, pts: np.ndarray, speed: float, s: FollowSettings):
-    """A closed-loop policy for world 0: pure pursuit of ``pts`` at up to ``speed`` [m/s]."""
+def _pursuit(core: NavCore, pts: np.ndarray, cum: np.ndarray, speed: float, s: FollowSettings):
+    """A closed-loop policy for world 0: pure pursuit of ``pts`` (arc lengths ``cum``) at up to
+    ``speed`` [m/s]."""
     cfg = core.config
-    a, b = pts[:-1], pts[1:]
-    seg = b - a
-    length = np.hypot(seg[:, 0], seg[:, 1])
-    ok = length > 1e-9
-    a, seg, length = a[ok], seg[ok], length[ok]
-    start = np.concatenate(([0.0], np.cumsum(length)))  # path length at each segment's start
-    end_pt = pts[-1]
-
-    def target(x: float, y: float) -> tuple[float, float]:
-        if len(length) == 0:
-            return float(end_pt[0]), float(end_pt[1])
-        t = np.clip(((x - a[:, 0]) * seg[:, 0] + (y - a[:, 1]) * seg[:, 1]) / length**2, 0, 1)
-        px, py = a[:, 0] + t * seg[:, 0], a[:, 1] + t * seg[:, 1]
-        k = int(np.argmin((px - x) ** 2 + (py - y) ** 2))
-        at = start[k] + t[k] * length[k] + s.lookahead_m
-        if at >= start[-1]:
-            return float(end_pt[0]), float(end_pt[1])
-        j = int(np.searchsorted(start, at, side="right") - 1)
-        f = (at - start[j]) / length[j]
-        return float(a[j, 0] + f * seg[j, 0]), float(a[j, 1] + f * seg[j, 1])
 
     def policy(obs):
         x, y, yaw = (float(v) for v in core.poses[0])
-        tx, ty = target(x, y)
+        tx, ty = point_at(pts, cum, project(pts, cum, x, y)[1] + s.lookahead_m)
         err = wrap_angle(math.atan2(ty - y, tx - x) - yaw)
         omega = max(-cfg.omega_max, min(cfg.omega_max, s.gain * err))
         v = 0.0 if abs(err) > s.turn_angle else speed * math.cos(err) ** 2
