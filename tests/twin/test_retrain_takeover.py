@@ -37,7 +37,10 @@ def test_the_operator_is_told_when_the_policy_can_take_over_and_hands_back():
     core = NavCore(Scenario("behind", 10.0, 8.0, robot, goal), 1, NavConfig())
     core.reset(0, Layout((), (), (), robot, goal))
     agent = DriveAhead()
-    settings = RetrainSettings(worlds=2, episode_steps=120, max_updates=300, human_episodes=1)
+    # the hand-back itself: with ``resume_along_human`` the retraining would end at the check
+    # (tests/twin/test_human_way.py), before the operator reacts to it
+    settings = RetrainSettings(worlds=2, episode_steps=120, max_updates=300, human_episodes=1,
+                               resume_along_human=False)  # fmt: skip
     r = Retrainer(agent, *rehearsal_buffers(agent.td3, NavConfig(), steps=200), settings=settings)
     human = ScriptedHuman(10.0, 8.0)
     seen = []

@@ -64,6 +64,11 @@ class RetrainSettings:
     hand_back_every: int = 5  # ... and every this many of them, a validation rollout from the
     # human's present state: when it reaches the goal the operator is told the twin can take over
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
+    # where the policy can take over from the human's present state, validate the human's way
+    # there (their actions from the halt) and the policy from its end: if that passes, the
+    # retraining ends, and the robot drives the human's way before the policy resumes (only in
+    # a twin without movers: the way is steered against their predicted paths)
+    resume_along_human: bool = True
     demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
     demo_bc_updates: int = 2000  # ... falling linearly to 0 over this many updates
     demo_q_filter: bool = True  # clone only where the critic rates the human's action higher
@@ -89,6 +94,9 @@ class RetrainResult:
     end: RetrainEnd = RetrainEnd.BUDGET  # how it ended (``reason`` says it in words)
     wall_capped: bool = False  # the wall-clock safety cap ended it, not the budget
     course_changes: list[dict] = field(default_factory=list)  # {"updates", "stage"} per change
+    # validated along the human's way: the actions (in [-1, 1]^2) the robot drives first, one a
+    # control cycle, before the policy (None: the policy from the halt was validated)
+    prefix: list[tuple[float, float]] | None = None
 
 
 @dataclass
@@ -128,6 +136,8 @@ class EpisodeState:
     can_hand_back: bool = False  # the policy reaches the goal from the human's present state
     checked_at: int = -1  # human steps at the last such check
     takeover_starts: list[dict] = field(default_factory=list)  # states the policy solves from
+    way: list = field(default_factory=list)  # world 0's actions since its episode began
+    prefix: list | None = None  # the human's way, validated with the policy from its end
     course: Course | None = None  # what is tried, changed when validation shows no progress
     next_episode: int = 0  # the id the next episode started gets
     ended: tuple = ()  # of the last step: (worlds whose episode ended, reached, collided)
@@ -175,8 +185,11 @@ class Retrainer:
         # the latest validation rollout: the closest it came to the goal [m], states along it
         self.last_rollout: tuple[float, list[dict]] = (float("inf"), [])
 
-    def validate(self, source: NavCore, snap: dict, strict: bool | None = None) -> tuple[bool, int]:
-        """Deterministic rollout from the snapshot: (reached the goal, steps).
+    def validate(
+        self, source: NavCore, snap: dict, strict: bool | None = None, prefix=None
+    ) -> tuple[bool, int]:
+        """Deterministic rollout from the snapshot: (reached the goal, steps). With a
+        ``prefix`` (actions), those drive the first steps, the policy the rest.
 
         With a ``margin`` the rollout must also keep that much beyond the collision distance, as
         the safety check's look-ahead will demand of it once the robot moves again. In a
@@ -202,7 +215,11 @@ class Retrainer:
         stall = StallRule() if strict else None
         for k in range(int(core.max_steps[0])):
             push.before()
-            _, _, term, trunc, collided, reached = core.step(self.agent.act(core.obs)[None])
+            if prefix is not None and k < len(prefix):
+                action = np.asarray(prefix[k], dtype=np.float32).reshape(1, 2)
+            else:
+                action = self.agent.act(core.obs)[None]
+            _, _, term, trunc, collided, reached = core.step(action)
             p0 = float(push.after()[0])
             if keep_floor and not reached[0] and not floor.ok(float(core.clearance[0]), p0):
                 return False, k + 1
@@ -241,6 +258,9 @@ class Retrainer:
             return st
         while True:
             check = self._step(st)
+            if st.prefix is not None:
+                return self._result(st, True, "validated along the human's way",
+                                    RetrainEnd.VALIDATED)  # fmt: skip
             check = self._finish_episodes(st, on_status) or check
             if self._validation_due(st, check):
                 ok, st.vsteps = self.validate(source, st.snap)
@@ -320,6 +340,8 @@ class Retrainer:
             self._human_turn(st, obs, actions, demo)
         if st.keep_floor:
             st.push.before()
+        if st.h and st.live[0]:
+            st.way.append(actions[0].copy())
         next_obs, reward, term, trunc, collided, reached = core.step(actions)
         if st.keep_floor:
             term, collided, reward = self._floor_breaks(st, term, collided, reached, reward)
@@ -373,6 +395,13 @@ class Retrainer:
             st.can_hand_back = True
             st.takeover_starts.append(snap)
             st.course.add_starts([snap])
+            if self.settings.resume_along_human and not int(st.source.world.n_dyn[0]):
+                # the whole way, from the halt as the robot will drive it (floor, stall rule);
+                # only in a twin without movers: the way is driven as it was steered, and a
+                # walker does not walk the constant-velocity line the twin predicts for it
+                along, steps = self.validate(st.source, st.snap, prefix=st.way)
+                if along:
+                    st.prefix, st.vsteps = [tuple(map(float, a)) for a in st.way], steps
 
     def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray) -> None:
         """The live worlds' transitions into the replay buffer; the human's as demonstrations."""
@@ -418,6 +447,7 @@ class Retrainer:
                 st.human_left = s.human_steps if st.human_done < s.human_episodes else 0
                 st.live[0] = st.human_left > 0 or st.realtime
                 st.can_hand_back, st.checked_at = False, -1
+                st.way = []
                 self._restart(st, 0)
                 continue
             st.episodes += 1
@@ -459,7 +489,7 @@ class Retrainer:
         return RetrainResult(ok, st.episodes, st.updates, time.perf_counter() - st.t0,
                              st.human_total, st.vsteps, reason, st.per_episode, gap_before,
                              gap_after, end, end == RetrainEnd.WALL_CAP,
-                             list(st.course.changes))  # fmt: skip
+                             list(st.course.changes), st.prefix)  # fmt: skip
 
     # -- helpers ------------------------------------------------------------------------------
 

@@ -24,6 +24,7 @@ from twinnav.robots.base import GroundTruth, KnownDriveTrain, Odometry, Robot, S
 from twinnav.twin.approach import Approach, ApproachSettings
 from twinnav.twin.follow import Follower, FollowSettings
 from twinnav.twin.freespace import free_space_probe
+from twinnav.twin.humanway import HumanWay
 from twinnav.twin.localization import WallLocalizer, odom_at
 from twinnav.twin.mirror import VirtualTwin
 from twinnav.twin.modes import ModeMachine
@@ -209,6 +210,7 @@ class TwinRuntime:
             Follower(st.following, st.safety) if self.navigator is not None and st.follow else None
         )
         self._following = False  # the follower drove the last cycle
+        self.way = HumanWay()  # a human's way a retraining was validated along, to drive first
         self.safety = SafetyCheck(st.safety)
         # holds (stand, back off, sidestep) are judged on the robot's own wheels
         self.waiter = Waiter(st.wait, st.safety, self.nav.with_drive_train("robot", wheels))
@@ -317,6 +319,7 @@ class TwinRuntime:
         if not in_wait:
             self.waiter.end(self.clock, resolved=False)
             self._unsaid = None
+        self.way.drop()
         if self.approach is not None:
             self.approach.reset()
         self.modes.to(Mode.HALTED, self.clock, reason)
@@ -397,6 +400,10 @@ class TwinRuntime:
         else:
             self.twin.mirror(tracks, odom, self.prev_action)
         dt = self.settings.control_dt
+        if self.way.pending:
+            action = self._along_way(dt)
+            if action is not None:
+                return self._forward(action)
         verdict = self.safety.check(self.twin.core, self._policy, self.clock, dt,
                                     progress=self._progress())  # fmt: skip
         self.last_verdict = verdict
@@ -451,6 +458,20 @@ class TwinRuntime:
         if learned >= st.max_retrainings or len(self.retrainings) >= st.max_risk_events:
             return Outcome.OPERATOR_NEEDED
         return _Retrain(reason, verdict.kind)
+
+    def _along_way(self, dt: float) -> np.ndarray | None:
+        """The next action of the human's way, where the look-ahead along the rest of it (then
+        the policy) passes; else None, the way is dropped and the policy drives (said)."""
+        policy = self.way.policy(self._policy)
+        verdict = self.safety.check(self.twin.core, policy, self.clock, dt,
+                                    progress=self._progress())  # fmt: skip
+        if verdict.risk is not None:
+            self._event(Mode.AUTONOMOUS, f"the operator's way no longer passes the check "
+                                         f"({verdict.risk}): the policy drives")  # fmt: skip
+            self.way.drop()
+            return None
+        self.last_verdict = verdict
+        return self.way.pop()
 
     def _drive_past(self, verdict: Verdict) -> Outcome | None:
         """Under the clearance threshold near a mover, where no hold keeps the floor and the
@@ -618,6 +639,10 @@ class TwinRuntime:
         self.safety.disarm_clearance()
         self.safety.reset_progress(self.clock, self._progress())
         self.modes.to(Mode.AUTONOMOUS, self.clock, f"retrained ({result.reason})")
+        steps = self.way.load(result.prefix)
+        if steps:
+            self._event(Mode.AUTONOMOUS, f"retrained along the operator's way: the robot "
+                                         f"drives its {steps} steps, then the policy")  # fmt: skip
         return None
 
     def _path(self) -> list[tuple[float, float]] | None:
@@ -728,4 +753,6 @@ def _record(t_halt: float, reason: str, seconds: float, result) -> dict:
         "imitation_gap_after": result.imitation_gap_after,
         "course_changes": result.course_changes,  # what retraining changed when stalled
         "wall_capped": result.wall_capped,  # the wall-clock safety cap ended it, not the budget
+        # validated along the operator's way: its steps, driven before the policy (0: none)
+        "human_way_steps": len(result.prefix or ()),
     }
