@@ -38,6 +38,9 @@ def test_the_bench_on_two_worker_processes_gives_the_in_process_rows(tiny_model)
     kw = dict(seeds=2, scenarios=("test-close",), model=tiny_model, repeats=1, log=lambda m: None)
     here = run(settings=settings, **kw)
     assert here["retrainings"] == 2  # both seeds halted and retrained both ways: it ran
+    along = [r["hitl"]["human_way_steps"] for r in here["pairs"]]
+    assert here["hitl_along_human_way"] == sum(1 for k in along if k > 0)
+    assert all(r["td3dt"]["human_way_steps"] == 0 for r in here["pairs"])  # no human, no way
 
     def strip(out):
         return [(r["scenario"], r["seed"], {m: r[m]["updates"] for m in ("td3dt", "hitl")})

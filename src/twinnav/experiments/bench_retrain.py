@@ -247,6 +247,8 @@ def run(
         "hitl_validated": sum(validated["hitl"]),
         "td3dt_validated": sum(validated["td3dt"]),
         "human_steps_per_retraining": human_steps,
+        # assisted retrainings validated along the human's way (the robot drives it first)
+        "hitl_along_human_way": sum(1 for r in pairs if r["hitl"].get("human_way_steps")),
         "median_human_steps": float(np.median(human_steps)) if human_steps else None,
         "budget_exhausted_share": {
             m: (1.0 - sum(v) / len(v)) if v else None for m, v in validated.items()
@@ -265,6 +267,7 @@ def run(
         + f"; validated hitl {out['hitl_validated']}, td3dt {out['td3dt_validated']}"
         + f" of {len(pairs)}"
         + (f"; median human steps {out['median_human_steps']:.0f}" if human_steps else "")
+        + f"; along the human's way {out['hitl_along_human_way']}"
     )
     if gaps:
         log(
@@ -294,6 +297,8 @@ def _record(res, took: float) -> dict:
         "human_steps": res.human_steps,
         "course_changes": [c["stage"] for c in res.course_changes],
         "wall_capped": res.wall_capped,
+        # validated along the human's way: its steps, which the robot drives first (0: none)
+        "human_way_steps": len(res.prefix or ()),
     }
 
 
