@@ -83,6 +83,50 @@ def test_with_movers_in_the_twin_the_human_way_does_not_end_a_retraining():
     assert res.prefix is None and not res.success
 
 
+class LateHuman:
+    """A human who needs ``late`` steps to react, then drives forwards at 0.5 m/s."""
+
+    realtime = False
+
+    def __init__(self, late: int):
+        self.late, self.calls, self.poses = late, 0, []
+
+    @property
+    def engaged(self) -> bool:
+        return self.calls > self.late
+
+    def command(self, now):
+        self.calls += 1
+        return None if self.calls <= self.late else (0.5, 0.0)
+
+    def notify(self, status):
+        if status.get("driver") == "human":
+            self.poses.append(status["pose"])
+
+
+def _first_steps(reaction_steps: int):
+    robot, goal = (6.0, 4.0, 0.0), (2.5, 4.0)  # the goal behind: the policy cannot get there
+    core = NavCore(Scenario("behind", 10.0, 8.0, robot, goal), 1, NAV)
+    core.reset(0, Layout((), (), (), robot, goal))
+    agent = DriveAhead()
+    agent.action = NAV.twist_to_action(1.0, 0.0).astype(np.float32)  # not the human's 0.5 m/s
+    settings = RetrainSettings(worlds=2, episode_steps=60, max_updates=40, human_episodes=1,
+                               human_reaction_steps=reaction_steps)  # fmt: skip
+    human = LateHuman(late=4)
+    r = Retrainer(agent, *rehearsal_buffers(agent.td3, NAV, steps=200), settings=settings)
+    r.run(core, human=human)
+    return [p[0] for p in human.poses[:6]]
+
+
+def test_the_human_world_stands_still_until_the_human_first_steers():
+    xs = _first_steps(reaction_steps=10)
+    # four steps of reaction: the robot stood where it halted (the stop's round trip through
+    # the action leaves -7e-9 m/s), then the human's first command moved it
+    assert np.allclose(xs[:5], 6.0, atol=1e-6) and xs[5] > 6.02
+    moved = _first_steps(reaction_steps=0)  # the old way: the agent drove meanwhile
+    assert moved[1] > 6.02
+
+
 def test_the_way_gives_its_actions_in_turn_then_the_policy():
     way = HumanWay()
     assert way.load([(0.1, 0.2), (0.3, 0.4)]) == 2 and way.pending == 2

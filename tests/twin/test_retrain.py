@@ -127,8 +127,10 @@ def test_the_human_drives_a_world_of_their_own_and_a_finished_human_episode_is_v
     rows, validations = _record_steps_and_validations(r)
     result = r.run(core, human=ScriptedHuman(sc.width, sc.height))
     human_eps = [e for e in result.per_episode if e["human"]]
-    # the agent's two worlds and the human's one while the human may still help ...
-    assert rows[0][0] == settings.worlds + 1 and result.human_steps > 0
+    # the human's world stands still, storing nothing, until their first key (their reaction
+    # time), then the agent's two worlds and the human's one while the human may still help ...
+    assert rows[0] == (settings.worlds, 0)
+    assert (settings.worlds + 1, 1) in rows and result.human_steps > 0
     # ... then the human's world is retired: only the agent's rows
     assert len(human_eps) == 1 and rows[-1] == (settings.worlds, 0)
     # human episodes are not agent episodes: the budget counts the agent's own

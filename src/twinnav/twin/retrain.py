@@ -64,6 +64,11 @@ class RetrainSettings:
     hand_back_every: int = 5  # ... and every this many of them, a validation rollout from the
     # human's present state: when it reaches the goal the operator is told the twin can take over
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
+    # the human's world stands still (and stores nothing) for up to this many steps of each of
+    # their episodes until their first command: a person (the scripted one: 0.3-0.4 s) reacts
+    # before they steer, and meanwhile the agent's noisy actions drove a robot wedged in a gap
+    # into its floor before the human's first key, every episode
+    human_reaction_steps: int = 10
     # where the policy can take over from the human's present state, validate the human's way
     # there (their actions from the halt) and the policy from its end: if that passes, the
     # retraining ends, and the robot drives the human's way before the policy resumes (only in
@@ -137,6 +142,7 @@ class EpisodeState:
     checked_at: int = -1  # human steps at the last such check
     takeover_starts: list[dict] = field(default_factory=list)  # states the policy solves from
     way: list = field(default_factory=list)  # world 0's actions since its episode began
+    human_began: bool = False  # the human has steered in world 0's present episode
     prefix: list | None = None  # the human's way, validated with the policy from its end
     course: Course | None = None  # what is tried, changed when validation shows no progress
     next_episode: int = 0  # the id the next episode started gets
@@ -336,8 +342,10 @@ class Retrainer:
         actions = self.agent.act(obs, noise_sigma=st.course.exploration, rng=self.rng)
         actions = np.asarray(actions, dtype=np.float32).reshape(st.n, 2)
         demo = np.zeros(st.n, bool)
-        if st.h:
-            self._human_turn(st, obs, actions, demo)
+        keep = st.live
+        if st.h and self._human_turn(st, obs, actions, demo):
+            keep = st.live.copy()  # the human's world stood still, waiting for their first key
+            keep[0] = False
         if st.keep_floor:
             st.push.before()
         if st.h and st.live[0]:
@@ -348,19 +356,20 @@ class Retrainer:
         st.sim_time += core.config.dt
         st.returns += reward
         tr = (obs, actions, reward.astype(np.float32), next_obs.copy(), term.astype(np.float32))
-        self._store(st, tr, demo)
+        self._store(st, tr, demo, keep)
         self._learn(st)
         st.step_no += 1
         st.ended = (term | trunc) & st.live, reached, collided
         return s.validate_steps > 0 and st.step_no >= st.next_check
 
-    def _human_turn(self, st: EpisodeState, obs, actions, demo) -> None:
-        """World 0: the human's command replaces the agent's action while they may drive."""
+    def _human_turn(self, st: EpisodeState, obs, actions, demo) -> bool:
+        """World 0: the human's command replaces the agent's action while they may drive. True
+        where world 0 stands still this step, waiting for the human's first command."""
         core, human = st.core, st.human
         in_window = st.live[0] and st.human_left > 0
         st.shown = 0 if st.live[0] else 1
         if not (st.live[0] and (in_window or (st.realtime and human.engaged))):
-            return
+            return False
         # a person needs the robot's own pace; the scripted stand-in runs on sim time
         if st.realtime:
             time.sleep(max(0.0, st.last_human + core.config.dt - time.monotonic()))
@@ -373,13 +382,19 @@ class Retrainer:
         if in_window:
             st.human_left -= 1
         if cmd is None:
-            return
+            waited = self.settings.human_steps - st.human_left
+            if in_window and not st.human_began and waited <= self.settings.human_reaction_steps:
+                actions[0] = core.config.twist_to_action(0.0, 0.0)
+                return True
+            return False
+        st.human_began = True
         actions[0] = core.config.twist_to_action(*cmd)
         demo[0] = True
         st.human_total += 1
         st.demos.append((obs[0].copy(), actions[0].copy(), self.agent.act(obs[0])))
         if st.human_total > 1:  # the first one is the halt itself
             st.demo_starts.append(core.snapshot(0))
+        return False
 
     def _check_takeover(self, st: EpisodeState) -> None:
         """Every ``hand_back_every`` human steps: could the policy take over from here?"""
@@ -403,10 +418,11 @@ class Retrainer:
                 if along:
                     st.prefix, st.vsteps = [tuple(map(float, a)) for a in st.way], steps
 
-    def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray) -> None:
-        """The live worlds' transitions into the replay buffer; the human's as demonstrations."""
-        if not st.live.all():
-            tr, demo = tuple(x[st.live] for x in tr), demo[st.live]
+    def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray, keep: np.ndarray) -> None:
+        """The ``keep`` worlds' transitions into the replay buffer; the human's as
+        demonstrations."""
+        if not keep.all():
+            tr, demo = tuple(x[keep] for x in tr), demo[keep]
         self.replay.add(*tr, is_demo=demo)
         agent_rows = ~demo
         if agent_rows.any():
@@ -447,7 +463,7 @@ class Retrainer:
                 st.human_left = s.human_steps if st.human_done < s.human_episodes else 0
                 st.live[0] = st.human_left > 0 or st.realtime
                 st.can_hand_back, st.checked_at = False, -1
-                st.way = []
+                st.way, st.human_began = [], False
                 self._restart(st, 0)
                 continue
             st.episodes += 1
