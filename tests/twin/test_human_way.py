@@ -62,7 +62,9 @@ def test_a_retraining_ends_validated_along_the_human_way_that_the_policy_can_fin
     r, core, snap, res = _retrain(resume=True)
     assert res.success and res.end == RetrainEnd.VALIDATED
     assert res.reason == "validated along the human's way"
-    assert res.prefix and len(res.prefix) >= res.human_steps > 0
+    # the way: every step of the human world up to the check (the command given with the
+    # check, the last human step, is not part of it)
+    assert res.prefix and len(res.prefix) >= res.human_steps - 1 > 0
     assert res.updates < 300  # long before the budget
     # the policy alone never gets there from the halt; the human's way, then the policy, does
     assert not r.validate(core, snap)[0]
@@ -104,10 +106,10 @@ class LateHuman:
             self.poses.append(status["pose"])
 
 
-def _first_steps(reaction_steps: int):
+def _first_steps(reaction_steps: int, movers=()):
     robot, goal = (6.0, 4.0, 0.0), (2.5, 4.0)  # the goal behind: the policy cannot get there
     core = NavCore(Scenario("behind", 10.0, 8.0, robot, goal), 1, NAV)
-    core.reset(0, Layout((), (), (), robot, goal))
+    core.reset(0, Layout((), (), tuple(movers), robot, goal))
     agent = DriveAhead()
     agent.action = NAV.twist_to_action(1.0, 0.0).astype(np.float32)  # not the human's 0.5 m/s
     settings = RetrainSettings(worlds=2, episode_steps=60, max_updates=40, human_episodes=1,
@@ -118,13 +120,16 @@ def _first_steps(reaction_steps: int):
     return [p[0] for p in human.poses[:6]]
 
 
-def test_the_human_world_stands_still_until_the_human_first_steers():
+def test_without_movers_the_human_world_waits_at_the_halt_until_the_human_first_steers():
     xs = _first_steps(reaction_steps=10)
-    # four steps of reaction: the robot stood where it halted (the stop's round trip through
-    # the action leaves -7e-9 m/s), then the human's first command moved it
-    assert np.allclose(xs[:5], 6.0, atol=1e-6) and xs[5] > 6.02
+    # four steps of reaction: the world waited at the halt, then the human's first command
+    # moved the robot
+    assert xs[:5] == [6.0] * 5 and xs[5] > 6.02
     moved = _first_steps(reaction_steps=0)  # the old way: the agent drove meanwhile
     assert moved[1] > 6.02
+    # with a mover in the twin no human way can end the retraining: the old way there too
+    walker = MovingCircle(0.3, 0.5, 9.0, 7.0, waypoints=((9.0, 7.0), (9.0, 6.0)))
+    assert _first_steps(reaction_steps=10, movers=(walker,))[1] > 6.02
 
 
 def test_the_way_gives_its_actions_in_turn_then_the_policy():

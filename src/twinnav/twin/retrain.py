@@ -64,10 +64,11 @@ class RetrainSettings:
     hand_back_every: int = 5  # ... and every this many of them, a validation rollout from the
     # human's present state: when it reaches the goal the operator is told the twin can take over
     human_episodes: int = 3  # how many episodes (the first ones) a human may assist
-    # the human's world stands still (and stores nothing) for up to this many steps of each of
-    # their episodes until their first command: a person (the scripted one: 0.3-0.4 s) reacts
-    # before they steer, and meanwhile the agent's noisy actions drove a robot wedged in a gap
-    # into its floor before the human's first key, every episode
+    # where the human's way may end the retraining (``resume_along_human``, no movers), the
+    # human's world waits at the halt (storing nothing) for up to this many steps of each of
+    # their episodes until their first command, so that their way begins where the robot
+    # stands: a person (the scripted one: 0.3-0.4 s) reacts before they steer, and meanwhile
+    # the agent's noisy actions drove a robot wedged in a gap into its floor, every episode
     human_reaction_steps: int = 10
     # where the policy can take over from the human's present state, validate the human's way
     # there (their actions from the halt) and the policy from its end: if that passes, the
@@ -143,6 +144,7 @@ class EpisodeState:
     takeover_starts: list[dict] = field(default_factory=list)  # states the policy solves from
     way: list = field(default_factory=list)  # world 0's actions since its episode began
     human_began: bool = False  # the human has steered in world 0's present episode
+    still: bool = False  # the twin has no movers: the human's way may end the retraining
     prefix: list | None = None  # the human's way, validated with the policy from its end
     course: Course | None = None  # what is tried, changed when validation shows no progress
     next_episode: int = 0  # the id the next episode started gets
@@ -327,6 +329,7 @@ class Retrainer:
             human_left=s.human_steps if h and s.human_episodes > 0 else 0,
             live=np.ones(n, bool), episode_id=np.arange(n), returns=np.zeros(n),
             last_human=time.monotonic(), next_episode=n, course=Course(s.course, s.noise),
+            still=not int(source.world.n_dyn[0]),
         )  # fmt: skip
         self.last_state = st
         for i in range(n):
@@ -343,12 +346,13 @@ class Retrainer:
         actions = np.asarray(actions, dtype=np.float32).reshape(st.n, 2)
         demo = np.zeros(st.n, bool)
         keep = st.live
-        if st.h and self._human_turn(st, obs, actions, demo):
-            keep = st.live.copy()  # the human's world stood still, waiting for their first key
+        held = bool(st.h) and self._human_turn(st, obs, actions, demo)
+        if held:  # the human's world waits at the halt for their first key
+            keep = st.live.copy()
             keep[0] = False
         if st.keep_floor:
             st.push.before()
-        if st.h and st.live[0]:
+        if keep[0] and st.h:
             st.way.append(actions[0].copy())
         next_obs, reward, term, trunc, collided, reached = core.step(actions)
         if st.keep_floor:
@@ -359,13 +363,16 @@ class Retrainer:
         self._store(st, tr, demo, keep)
         self._learn(st)
         st.step_no += 1
-        st.ended = (term | trunc) & st.live, reached, collided
+        if held:
+            self._restart(st, 0)  # still the halt, movers and all, when the human begins
+            st.returns[0] = 0.0
+        st.ended = (term | trunc) & keep, reached, collided
         return s.validate_steps > 0 and st.step_no >= st.next_check
 
     def _human_turn(self, st: EpisodeState, obs, actions, demo) -> bool:
         """World 0: the human's command replaces the agent's action while they may drive. True
-        where world 0 stands still this step, waiting for the human's first command."""
-        core, human = st.core, st.human
+        where world 0 waits at the halt this step for the human's first command."""
+        core, human, s = st.core, st.human, self.settings
         in_window = st.live[0] and st.human_left > 0
         st.shown = 0 if st.live[0] else 1
         if not (st.live[0] and (in_window or (st.realtime and human.engaged))):
@@ -382,8 +389,9 @@ class Retrainer:
         if in_window:
             st.human_left -= 1
         if cmd is None:
-            waited = self.settings.human_steps - st.human_left
-            if in_window and not st.human_began and waited <= self.settings.human_reaction_steps:
+            waited = s.human_steps - st.human_left
+            reacting = in_window and not st.human_began and waited <= s.human_reaction_steps
+            if st.still and s.resume_along_human and reacting:
                 actions[0] = core.config.twist_to_action(0.0, 0.0)
                 return True
             return False
@@ -410,7 +418,7 @@ class Retrainer:
             st.can_hand_back = True
             st.takeover_starts.append(snap)
             st.course.add_starts([snap])
-            if self.settings.resume_along_human and not int(st.source.world.n_dyn[0]):
+            if self.settings.resume_along_human and st.still:
                 # the whole way, from the halt as the robot will drive it (floor, stall rule);
                 # only in a twin without movers: the way is driven as it was steered, and a
                 # walker does not walk the constant-velocity line the twin predicts for it
