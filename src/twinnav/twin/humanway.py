@@ -42,13 +42,11 @@ class HumanWay:
     def policy(self, fallback: Callable[[np.ndarray], np.ndarray]):
         """A policy for one look-ahead: the actions still to drive, in turn, then
         ``fallback`` (the learned policy). Make a new one for every rollout."""
-        left = list(self._left)
-        k = [0]
+        left = iter(list(self._left))
 
         def act(obs: np.ndarray) -> np.ndarray:
-            i = k[0]
-            k[0] += 1
-            return left[i] if i < len(left) else fallback(obs)
+            a = next(left, None)
+            return fallback(obs) if a is None else a
 
         return act
 

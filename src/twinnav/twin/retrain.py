@@ -144,7 +144,6 @@ class EpisodeState:
     takeover_starts: list[dict] = field(default_factory=list)  # states the policy solves from
     way: list = field(default_factory=list)  # world 0's actions since its episode began
     human_began: bool = False  # the human has steered in world 0's present episode
-    still: bool = False  # the twin has no movers: the human's way may end the retraining
     prefix: list | None = None  # the human's way, validated with the policy from its end
     course: Course | None = None  # what is tried, changed when validation shows no progress
     next_episode: int = 0  # the id the next episode started gets
@@ -329,7 +328,6 @@ class Retrainer:
             human_left=s.human_steps if h and s.human_episodes > 0 else 0,
             live=np.ones(n, bool), episode_id=np.arange(n), returns=np.zeros(n),
             last_human=time.monotonic(), next_episode=n, course=Course(s.course, s.noise),
-            still=not int(source.world.n_dyn[0]),
         )  # fmt: skip
         self.last_state = st
         for i in range(n):
@@ -391,7 +389,7 @@ class Retrainer:
         if cmd is None:
             waited = s.human_steps - st.human_left
             reacting = in_window and not st.human_began and waited <= s.human_reaction_steps
-            if st.still and s.resume_along_human and reacting:
+            if reacting and self._way_may_end(st):
                 actions[0] = core.config.twist_to_action(0.0, 0.0)
                 return True
             return False
@@ -418,13 +416,17 @@ class Retrainer:
             st.can_hand_back = True
             st.takeover_starts.append(snap)
             st.course.add_starts([snap])
-            if self.settings.resume_along_human and st.still:
-                # the whole way, from the halt as the robot will drive it (floor, stall rule);
-                # only in a twin without movers: the way is driven as it was steered, and a
-                # walker does not walk the constant-velocity line the twin predicts for it
+            if self._way_may_end(st):
+                # the whole way, from the halt as the robot will drive it (floor, stall rule)
                 along, steps = self.validate(st.source, st.snap, prefix=st.way)
                 if along:
                     st.prefix, st.vsteps = [tuple(map(float, a)) for a in st.way], steps
+
+    def _way_may_end(self, st: EpisodeState) -> bool:
+        """May the human's way end this retraining (``resume_along_human``)? Only in a twin
+        without movers: the way is driven as it was steered, and a walker does not walk the
+        constant-velocity line the twin predicts for it."""
+        return self.settings.resume_along_human and not int(st.source.world.n_dyn[0])
 
     def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray, keep: np.ndarray) -> None:
         """The ``keep`` worlds' transitions into the replay buffer; the human's as
