@@ -3,6 +3,7 @@ only drives straight ahead gets out where the twin would otherwise halt at once;
 the same look-ahead (no collision, never closer to anything), counts in the report as the twin's,
 and the paper's methods (no planner) never turn."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -111,12 +112,14 @@ def test_a_robot_rolling_at_a_wall_is_stopped_before_it_turns(shipped_model):
     from twinnav.experiments.pretrained import load_pretrained
 
     pre = load_pretrained(str(shipped_model))
-    world = suite_world("doorway", 8, seed=0)
+    # the world's step limit long enough that the retraining's validations are not cut short by
+    # the steps the mission has left (the mission ends at its second halt anyway, for an
+    # operator)
+    world = dataclasses.replace(suite_world("doorway", 8, seed=0), max_steps=600)
     # the twin's robot on the policy's instant wheels: its look-ahead misses the ramp (with the
     # physical robot's drive train, the default, the twin sees it coming and never gets there)
     # (the path follower off: with it the robot never comes to that halt)
-    st = TwinSettings(planner="astar", max_steps=150, max_retrainings=1, drive_train="model",
-                      follow=False)  # fmt: skip
+    st = TwinSettings(planner="astar", max_retrainings=1, drive_train="model", follow=False)
     rep = run_mission(world, "td3dt", pre, seed=0, reality="default", settings=st)
     assert rep.physical_collisions == 0 and rep.min_clearance_m >= 0.7, rep.summary()
     stops = [t for t in rep.transitions if "stopping to turn on the spot" in str(t.reason)]

@@ -1,6 +1,8 @@
 """Retraining in the twin: episodes keep the safety check's floor; the human drives a world of
 their own, on top of the agent's."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ from twinnav.envs.core import NavCore
 from twinnav.experiments.missions import rehearsal_buffers
 from twinnav.human.operators import ScriptedHuman
 from twinnav.sim.layout import Layout
-from twinnav.sim.scenario import Box, Scenario, load_scenario
+from twinnav.sim.scenario import Box, MovingCircle, Scenario, load_scenario
 from twinnav.twin.retrain import Retrainer, RetrainSettings
 
 
@@ -254,3 +256,66 @@ def test_after_a_halt_on_no_progress_validation_fails_a_policy_that_crawls():
     result = strict.run(core, strict=True)
     assert result.updates > 0 and "already reaches" not in result.reason
     assert lax.run(core).reason == "the policy already reaches the goal from here"
+
+
+def test_a_validation_must_reach_the_goal_within_the_steps_the_mission_has_left():
+    robot, goal = (3.0, 4.0, 0.0), (6.0, 4.0)
+    sc = Scenario("open", 10.0, 8.0, robot, goal)
+    core = NavCore(sc, 1, NavConfig())
+    core.reset(0, Layout((), (), (), robot, goal))
+    agent = Crawl()
+    agent.action = NavConfig().twist_to_action(0.5, 0.0)
+    # the noise-free rollout alone (with noise the way takes a few steps more or less)
+    settings = RetrainSettings(max_updates=8, worlds=1, episode_steps=100, robust_rollouts=0)
+    r = Retrainer(agent, *rehearsal_buffers(agent.td3, NavConfig(), steps=200), settings=settings)
+    reached, steps = r.validate(core, core.snapshot(0))
+    assert reached and 20 < steps < 100  # a few seconds at 0.5 m/s
+    assert r.run(core, steps_left=steps).reason == "the policy already reaches the goal from here"
+    # with fewer steps left than the way takes, the same policy is retrained, not resumed
+    result = r.run(core, steps_left=steps - 1)
+    assert not result.success and result.updates > 0 and result.validation_steps == steps - 1
+    # the limit is the run's own: a later run without it validates as before
+    assert r.run(core).success
+
+
+class Steer(DriveAhead):
+    """0.5 m/s, turning in proportion to the goal's bearing: towards it (``gain`` > 0), or away
+    from it (< 0: straight at a goal dead ahead, but a robot knocked off that line turns
+    further off, never to come back)."""
+
+    def __init__(self, gain: float):
+        super().__init__()
+        self.gain = gain
+
+    def act(self, obs, noise_sigma=0.0, rng=None):
+        obs = np.asarray(obs, dtype=np.float32)
+        out = np.array(np.broadcast_to(self.action, obs.shape[:-1] + (2,)), dtype=np.float32)
+        out[..., 1] = np.clip(self.gain * obs[..., NavConfig().n_sectors + 1], -1.0, 1.0)
+        return out
+
+
+def test_a_way_only_the_exact_actions_find_is_not_validated():
+    """Validation also rolls out with seeded noise on the actions: a policy that reaches the
+    goal only while nothing nudges it is retrained, not resumed."""
+    robot, goal = (3.0, 4.0, 0.0), (8.0, 4.0)
+    sc = Scenario("open", 10.0, 8.0, robot, goal)
+    core = NavCore(sc, 1, NavConfig())
+    core.reset(0, Layout((), (), (), robot, goal))
+    exact = RetrainSettings(max_updates=8, worlds=1, episode_steps=100, robust_rollouts=0)
+    agent = Steer(-20.0)
+    buffers = rehearsal_buffers(agent.td3, NavConfig(), steps=200)
+    assert Retrainer(agent, *buffers, settings=exact).validate(core, core.snapshot(0))[0]
+    robust = Retrainer(agent, *buffers, settings=dataclasses.replace(exact, robust_rollouts=2))
+    reached, steps = robust.validate(core, core.snapshot(0))
+    assert not reached and steps < 100  # the noise-free rollout's steps
+    assert robust.validate(core, core.snapshot(0)) == (reached, steps)  # seeded: the same
+    assert not robust.run(core).success  # nor does the policy "already reach the goal"
+    # not with a mover in the twin (here one pacing far off the way): against a walker's
+    # constant-velocity guess, noise alone would decide which nudged robot its line meets
+    walker = MovingCircle(0.3, 0.1, 9.0, 7.0, ((9.0, 7.0), (9.5, 7.0)), False)
+    core.reset(0, Layout((), (), (walker,), robot, goal))
+    assert robust.validate(core, core.snapshot(0))[0]
+    # a policy that steers back onto its line passes with the noise as well
+    core.reset(0, Layout((), (), (), robot, goal))
+    agent.gain = 5.0
+    assert robust.validate(core, core.snapshot(0))[0]

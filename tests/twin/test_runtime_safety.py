@@ -156,7 +156,8 @@ def test_with_a_planner_a_replan_does_not_restart_the_stall_rule():
 
 def test_a_halt_on_no_progress_retrains_strictly_and_a_collision_risk_does_not():
     """The retraining after a stall halt validates with the stall rule (``strict``); the one
-    after the look-ahead's risk validates as before."""
+    after the look-ahead's risk validates as before. Either is told the control steps the
+    mission has left, which its validations must reach the goal within."""
     from twinnav.twin.retrain import RetrainResult
 
     def first_retraining(policy, scenario):
@@ -166,18 +167,18 @@ def test_a_halt_on_no_progress_retrains_strictly_and_a_collision_risk_does_not()
                          policy, st, buffers=(None, None, None))  # fmt: skip
         asked = []
 
-        def run(source, human=None, on_status=None, abort=None, strict=False):
-            asked.append(strict)  # and no retraining: the mission ends for an operator
+        def run(source, human=None, on_status=None, abort=None, strict=False, steps_left=None):
+            asked.append((strict, steps_left))  # no retraining: the mission ends for an operator
             return RetrainResult(False, 0, 0, 0.0, 0, 0, "not retrained in this test")
 
         rt.retrainer.run = run
         result = rt.run()
-        return asked, result.retrainings[0]["reason"]
+        return [(s, 150 - left) for s, left in asked], result.steps, result.retrainings[0]["reason"]
 
-    asked, reason = first_retraining(DitherPolicy(), "test-static")
-    assert asked == [True] and reason.startswith("stalled")
-    asked, reason = first_retraining(FixedPolicy(1.0, 0.0), "test-close")
-    assert asked == [False] and "collision" in reason
+    asked, steps, reason = first_retraining(DitherPolicy(), "test-static")
+    assert steps > 0 and asked == [(True, steps)] and reason.startswith("stalled")
+    asked, steps, reason = first_retraining(FixedPolicy(1.0, 0.0), "test-close")
+    assert asked == [(False, steps)] and "collision" in reason
 
 
 def test_the_stall_rule_spares_a_robot_that_drives_and_one_that_holds_for_a_mover():

@@ -64,24 +64,26 @@ def capture_halt(scenario, pre, seed: int, reality: str = "default"):
 
     Returns a dict: ``snapshot`` (the twin's world), ``scenario``, ``nav``, ``time_s`` (mission
     time of the halt), ``reason``, ``clearance_m`` (the twin robot's clearance there),
-    ``strict`` (a halt on no progress, whose retraining validates with the stall rule) and
-    ``state`` = (agent, sampler, replay, priority) as they were.
+    ``strict`` (a halt on no progress, whose retraining validates with the stall rule),
+    ``steps_left`` (the mission's control steps left, within which validations must reach the
+    goal) and ``state`` = (agent, sampler, replay, priority) as they were.
     """
     found: dict = {}
 
     def on_runtime(rt):
         original = rt.retrainer.run
 
-        def run(source, human=None, on_status=None, abort=None, strict=False):
+        def run(source, human=None, on_status=None, abort=None, strict=False, steps_left=None):
             snap = source.snapshot(0)
-            ok, _ = rt.retrainer.validate(source, snap, strict=strict)
+            ok, _ = rt.retrainer.validate(source, snap, strict=strict, steps_left=steps_left)
             if ok:  # nothing to learn here: let the mission go on
                 return original(source, human=human, on_status=on_status, abort=abort,
-                                strict=strict)  # fmt: skip
+                                strict=strict, steps_left=steps_left)  # fmt: skip
             r = rt.retrainer
             found.update(
                 snapshot=snap,
                 strict=strict,  # a halt on no progress: validated with the stall rule
+                steps_left=steps_left,  # the mission's control steps left: validations' limit
                 scenario=source.scenarios[0],
                 nav=source.config,
                 time_s=rt.clock,
@@ -114,7 +116,8 @@ def retrain_from(halt: dict, method: str, seed: int, settings=None):
         agent, sampler, replay, priority, settings, seed, safety.margin, safety.escape_band,
         (safety.stall_s, safety.stall_m),
     )  # fmt: skip
-    return retrainer.run(source, human=human, strict=halt.get("strict", False))
+    return retrainer.run(source, human=human, strict=halt.get("strict", False),
+                         steps_left=halt.get("steps_left"))  # fmt: skip
 
 
 def _warm_up(halt: dict) -> None:

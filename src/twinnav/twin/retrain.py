@@ -75,6 +75,11 @@ class RetrainSettings:
     # retraining ends, and the robot drives the human's way before the policy resumes (only in
     # a twin without movers: the way is steered against their predicted paths)
     resume_along_human: bool = True
+    # a validation passes only where this many rollouts more, each with seeded noise of this
+    # std on every action (action units), reach the goal too (0: the noise-free one alone;
+    # never with movers in the twin)
+    robust_rollouts: int = 2
+    robust_noise: float = 0.1
     demo_bc_weight: float = 1.0  # Q-filtered behaviour cloning on demo rows (0: off) ...
     demo_bc_updates: int = 2000  # ... falling linearly to 0 over this many updates
     demo_q_filter: bool = True  # clone only where the critic rates the human's action higher
@@ -183,6 +188,7 @@ class Retrainer:
         # run (a retraining for a halt on no progress); 0 s: never
         self.stall = (float(stall[0]), float(stall[1]))
         self._strict = False  # the present run's
+        self._steps_left: int | None = None  # ... and the control steps its mission has left
         self.sampler = sampler
         self.replay = replay
         self.priority = priority
@@ -193,22 +199,52 @@ class Retrainer:
         self.last_rollout: tuple[float, list[dict]] = (float("inf"), [])
 
     def validate(
-        self, source: NavCore, snap: dict, strict: bool | None = None, prefix=None
+        self,
+        source: NavCore,
+        snap: dict,
+        strict: bool | None = None,
+        prefix=None,
+        steps_left: int | None = None,
     ) -> tuple[bool, int]:
         """Deterministic rollout from the snapshot: (reached the goal, steps). With a
-        ``prefix`` (actions), those drive the first steps, the policy the rest.
+        ``prefix`` (actions), those drive the first steps, the policy the rest. ``strict`` and
+        ``steps_left`` left None: the present run's (see :meth:`run`).
 
         With a ``margin`` the rollout must also keep that much beyond the collision distance, as
         the safety check's look-ahead will demand of it once the robot moves again. In a
         ``strict`` run (or with ``strict`` True) it must not stay within the ``stall`` rule's
         distance of one spot for its time either: the robot was halted because it made no
         progress, and a policy that crawls to a standstill and turns there for a minute still
-        "reaches" the goal on a 50 s rollout.
+        "reaches" the goal on a 50 s rollout. In a run told the mission's ``steps_left`` the
+        rollout must reach the goal within them: a way out that takes longer than the mission
+        has left is a time-out, not a way out. In a twin without movers, where the noise-free
+        rollout passes, so must ``robust_rollouts`` more, each with its own seeded noise of
+        ``robust_noise`` on every action (the physical robot never drives exactly what the twin
+        does): a way that only the exact actions find is one the robot misses.
         """
+        strict = self._strict if strict is None else strict
+        left = self._steps_left if steps_left is None else steps_left
+        limit = self.settings.episode_steps * 2
+        limit = limit if left is None else max(1, min(limit, left))
+        ok, steps = self._rollout(source, snap, strict, prefix, limit, None)
+        # not with movers in the twin: against their constant-velocity guess for the whole
+        # rollout, noise alone decides which nudged robot a walker's line meets
+        robust = 0 if int(source.world.n_dyn[0]) else self.settings.robust_rollouts
+        for k in range(robust if ok else 0):
+            rng = np.random.default_rng(k)  # the same noise for every validation: deterministic
+            if not self._rollout(source, snap, strict, prefix, limit, rng, keep=False)[0]:
+                return False, steps
+        return ok, steps
+
+    def _rollout(
+        self, source: NavCore, snap: dict, strict: bool, prefix, limit: int, rng, keep=True
+    ) -> tuple[bool, int]:
+        """One rollout of :meth:`validate`, of at most ``limit`` steps (``rng``: noise on its
+        actions; ``keep``: keep its closest approach and states as ``last_rollout``)."""
         core = NavCore(source.scenarios[0], 1, source.config)
         core.restore(0, snap)
         core.steps[0] = 0
-        core.max_steps[0] = self.settings.episode_steps * 2
+        core.max_steps[0] = limit
         threshold = self._threshold(float(core.clearance[0]), core.config)
         if threshold is None:
             return False, 0
@@ -217,8 +253,8 @@ class Retrainer:
         floor = self._floor(core, 0, push)
         core.set_collision_distance(threshold)
         closest, states, every = float(core.goal_distance[0]), [], self.settings.course.keep_every
-        self.last_rollout = (closest, states)
-        strict = self._strict if strict is None else strict
+        if keep:
+            self.last_rollout = (closest, states)
         stall = StallRule() if strict else None
         for k in range(int(core.max_steps[0])):
             push.before()
@@ -226,6 +262,9 @@ class Retrainer:
                 action = np.asarray(prefix[k], dtype=np.float32).reshape(1, 2)
             else:
                 action = self.agent.act(core.obs)[None]
+            if rng is not None:
+                noise = rng.normal(0.0, self.settings.robust_noise, size=2)
+                action = np.clip(action + noise, -1.0, 1.0).astype(np.float32)
             _, _, term, trunc, collided, reached = core.step(action)
             p0 = float(push.after()[0])
             if keep_floor and not reached[0] and not floor.ok(float(core.clearance[0]), p0):
@@ -236,10 +275,10 @@ class Retrainer:
                 x, y = float(core.poses[0, 0]), float(core.poses[0, 1])
                 if stall.update((k + 1) * core.config.dt, x, y, *self.stall) is not None:
                     return False, k + 1
-            if float(core.goal_distance[0]) < closest:
+            if keep and float(core.goal_distance[0]) < closest:
                 closest = float(core.goal_distance[0])
                 self.last_rollout = (closest, states)
-            if every > 0 and k % every == every - 1:
+            if keep and every > 0 and k % every == every - 1:
                 states.append(core.snapshot(0))
         return False, int(core.max_steps[0])
 
@@ -250,14 +289,17 @@ class Retrainer:
         on_status: Callable[[dict], None] | None = None,
         abort: Callable[[], str | None] | None = None,
         strict: bool = False,
+        steps_left: int | None = None,
     ) -> RetrainResult:
         """Retrain from world 0 of ``source`` until validated, aborted or out of budget
-        (``strict``: its validations apply the stall rule, see :meth:`validate`)."""
-        self._strict = strict
+        (``strict``: its validations apply the stall rule; ``steps_left``: the control steps
+        the mission has left, which every validation rollout must reach the goal within; see
+        :meth:`validate`)."""
+        self._strict, self._steps_left = strict, steps_left
         try:
             return self._run(source, human, on_status, abort)
         finally:
-            self._strict = False
+            self._strict, self._steps_left = False, None
 
     def _run(self, source, human, on_status, abort) -> RetrainResult:
         st = self._prepare(source, human)

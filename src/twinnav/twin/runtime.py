@@ -220,6 +220,7 @@ class TwinRuntime:
         self.on_cycle = on_cycle
         self.say = say  # one line for the terminal (None: silent); events are kept anyway
         self.events: list[dict] = []
+        self.steps = 0  # physical control steps driven so far (``max_steps`` ends the mission)
         speed = max(self.nav.v_max, -self.nav.v_min)
         self.watch = DataWatch(width, height, st.watch, self.safety.stale, speed, self._event)
         # the TD3 baseline drives on raw odometry; the twin localises against its known walls
@@ -618,9 +619,12 @@ class TwinRuntime:
 
         try:
             # a halt for no progress: the policy must not merely get there in the end
-            result = self.retrainer.run(self.twin.core, human=human, on_status=progress,
-                                        abort=lambda: self.estopped,
-                                        strict=kind == Risk.NO_PROGRESS)  # fmt: skip
+            # ... and must get there within the steps the mission has left
+            left = self.settings.max_steps - self.steps
+            result = self.retrainer.run(
+                self.twin.core, human=human, on_status=progress, abort=lambda: self.estopped,
+                strict=kind == Risk.NO_PROGRESS, steps_left=left,
+            )  # fmt: skip
         finally:
             self.retrain_status = None
         seconds = time.perf_counter() - t0
@@ -703,6 +707,7 @@ class TwinRuntime:
         elif st.realtime:
             time.sleep(max(0.0, st.control_dt - (time.perf_counter() - t_cycle)))
         log.steps += 1
+        self.steps = log.steps
         log.waiting_steps += self.modes.mode == Mode.WAITING
         self.clock += st.control_dt
         if truth is not None:
