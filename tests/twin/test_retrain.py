@@ -41,6 +41,14 @@ def _test_close():
     return sc, core
 
 
+def _open_floor(goal, movers=()):
+    """One world: a 10 m x 8 m arena, empty but for ``movers``, the robot at (3, 4) facing +x."""
+    robot = (3.0, 4.0, 0.0)
+    core = NavCore(Scenario("open", 10.0, 8.0, robot, goal), 1, NavConfig())
+    core.reset(0, Layout((), (), tuple(movers), robot, goal))
+    return core
+
+
 def _record_steps_and_validations(r):
     """Wrap ``r``'s replay buffer and validation: per step the rows stored (count, demo
     rows), and per validation how many steps had been stored by then."""
@@ -234,10 +242,7 @@ class Crawl(DriveAhead):
 
 
 def test_after_a_halt_on_no_progress_validation_fails_a_policy_that_crawls():
-    robot, goal = (3.0, 4.0, 0.0), (6.0, 4.0)
-    sc = Scenario("open", 10.0, 8.0, robot, goal)
-    core = NavCore(sc, 1, NavConfig())
-    core.reset(0, Layout((), (), (), robot, goal))
+    core = _open_floor(goal=(6.0, 4.0))
     agent = Crawl()
     buffers = rehearsal_buffers(agent.td3, NavConfig(), steps=200)
     lax = Retrainer(agent, *buffers)
@@ -259,10 +264,7 @@ def test_after_a_halt_on_no_progress_validation_fails_a_policy_that_crawls():
 
 
 def test_a_validation_must_reach_the_goal_within_the_steps_the_mission_has_left():
-    robot, goal = (3.0, 4.0, 0.0), (6.0, 4.0)
-    sc = Scenario("open", 10.0, 8.0, robot, goal)
-    core = NavCore(sc, 1, NavConfig())
-    core.reset(0, Layout((), (), (), robot, goal))
+    core = _open_floor(goal=(6.0, 4.0))
     agent = Crawl()
     agent.action = NavConfig().twist_to_action(0.5, 0.0)
     # the noise-free rollout alone (with noise the way takes a few steps more or less)
@@ -297,10 +299,7 @@ class Steer(DriveAhead):
 def test_a_way_only_the_exact_actions_find_is_not_validated():
     """Validation also rolls out with seeded noise on the actions: a policy that reaches the
     goal only while nothing nudges it is retrained, not resumed."""
-    robot, goal = (3.0, 4.0, 0.0), (8.0, 4.0)
-    sc = Scenario("open", 10.0, 8.0, robot, goal)
-    core = NavCore(sc, 1, NavConfig())
-    core.reset(0, Layout((), (), (), robot, goal))
+    core = _open_floor(goal=(8.0, 4.0))
     exact = RetrainSettings(max_updates=8, worlds=1, episode_steps=100, robust_rollouts=0)
     agent = Steer(-20.0)
     buffers = rehearsal_buffers(agent.td3, NavConfig(), steps=200)
@@ -313,9 +312,9 @@ def test_a_way_only_the_exact_actions_find_is_not_validated():
     # not with a mover in the twin (here one pacing far off the way): against a walker's
     # constant-velocity guess, noise alone would decide which nudged robot its line meets
     walker = MovingCircle(0.3, 0.1, 9.0, 7.0, ((9.0, 7.0), (9.5, 7.0)), False)
-    core.reset(0, Layout((), (), (walker,), robot, goal))
+    core = _open_floor(goal=(8.0, 4.0), movers=(walker,))
     assert robust.validate(core, core.snapshot(0))[0]
     # a policy that steers back onto its line passes with the noise as well
-    core.reset(0, Layout((), (), (), robot, goal))
+    core = _open_floor(goal=(8.0, 4.0))
     agent.gain = 5.0
     assert robust.validate(core, core.snapshot(0))[0]
