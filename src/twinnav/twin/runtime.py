@@ -659,6 +659,7 @@ class TwinRuntime:
     def run(self) -> MissionResult:
         """Cycle until the mission ends; the robot gets zero velocity however it ends."""
         log = _MissionLog()
+        self.steps = 0
         outcome = Outcome.TIMEOUT
         self.safety.reset_progress(0.0, float("inf"))
         truth = self.robot if isinstance(self.robot, GroundTruth) else None
