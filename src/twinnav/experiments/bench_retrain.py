@@ -301,7 +301,7 @@ def _record(res, took: float) -> dict:
         "course_changes": [c["stage"] for c in res.course_changes],
         "wall_capped": res.wall_capped,
         # validated along the human's way: its steps, which the robot drives first (0: none)
-        "human_way_steps": len(res.prefix or ()),
+        "human_way_steps": res.human_way_steps,
     }
 
 

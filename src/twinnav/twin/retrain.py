@@ -109,6 +109,11 @@ class RetrainResult:
     # control cycle, before the policy (None: the policy from the halt was validated)
     prefix: list[tuple[float, float]] | None = None
 
+    @property
+    def human_way_steps(self) -> int:
+        """Steps of the human's way it was validated along (0: none)."""
+        return len(self.prefix or ())
+
 
 @dataclass
 class EpisodeState:
@@ -229,7 +234,7 @@ class Retrainer:
         ok, steps = self._rollout(source, snap, strict, prefix, limit, None)
         # not with movers in the twin: against their constant-velocity guess for the whole
         # rollout, noise alone decides which nudged robot a walker's line meets
-        robust = 0 if int(source.world.n_dyn[0]) else self.settings.robust_rollouts
+        robust = 0 if _has_movers(source) else self.settings.robust_rollouts
         for k in range(robust if ok else 0):
             rng = np.random.default_rng(k)  # the same noise for every validation: deterministic
             if not self._rollout(source, snap, strict, prefix, limit, rng, keep=False)[0]:
@@ -468,7 +473,7 @@ class Retrainer:
         """May the human's way end this retraining (``resume_along_human``)? Only in a twin
         without movers: the way is driven as it was steered, and a walker does not walk the
         constant-velocity line the twin predicts for it."""
-        return self.settings.resume_along_human and not int(st.source.world.n_dyn[0])
+        return self.settings.resume_along_human and not _has_movers(st.source)
 
     def _store(self, st: EpisodeState, tr: tuple, demo: np.ndarray, keep: np.ndarray) -> None:
         """The ``keep`` worlds' transitions into the replay buffer; the human's as
@@ -639,3 +644,8 @@ def _status(core: NavCore, t: float, episode: int, driver: str, i: int = 0) -> d
         "obstacles": static + boxes + moving,
         "arena": tuple(core.world.arena[0]),
     }
+
+
+def _has_movers(core: NavCore) -> bool:
+    """Are there movers in world 0 of ``core`` (the twin's, mirrored at the halt)?"""
+    return bool(core.world.n_dyn[0])

@@ -137,9 +137,9 @@ class _Retrain:
 
 @dataclass
 class _MissionLog:
-    """What :meth:`TwinRuntime.run` gathers cycle by cycle."""
+    """What :meth:`TwinRuntime.run` gathers cycle by cycle (the steps driven: the runtime's
+    ``steps``)."""
 
-    steps: int = 0
     trajectory: list = field(default_factory=list)
     min_clear: float = float("inf")
     pose_err: float = 0.0
@@ -665,7 +665,7 @@ class TwinRuntime:
         truth = self.robot if isinstance(self.robot, GroundTruth) else None
         self._stepped = isinstance(self.robot, Stepped)  # a simulation on its own clock
         try:
-            while log.steps < self.settings.max_steps:
+            while self.steps < self.settings.max_steps:
                 try:
                     ended = self._iteration(log, truth)
                 except Exception as exc:  # noqa: BLE001 -- the loop must not throw at the robot
@@ -678,7 +678,7 @@ class TwinRuntime:
         self.modes.to(Mode.DONE, self.clock, outcome)
         st = self.settings
         return MissionResult(
-            outcome, log.steps, (log.steps - log.waiting_steps) * st.control_dt, self.clock,
+            outcome, self.steps, (self.steps - log.waiting_steps) * st.control_dt, self.clock,
             self.retrainings,
             log.min_clear, log.collisions, sum(r["human_steps"] for r in self.retrainings),
             list(self.modes.log), log.trajectory,
@@ -707,8 +707,7 @@ class TwinRuntime:
                 self.robot.advance(st.control_dt)
         elif st.realtime:
             time.sleep(max(0.0, st.control_dt - (time.perf_counter() - t_cycle)))
-        log.steps += 1
-        self.steps = log.steps
+        self.steps += 1
         log.waiting_steps += self.modes.mode == Mode.WAITING
         self.clock += st.control_dt
         if truth is not None:
@@ -760,5 +759,5 @@ def _record(t_halt: float, reason: str, seconds: float, result) -> dict:
         "course_changes": result.course_changes,  # what retraining changed when stalled
         "wall_capped": result.wall_capped,  # the wall-clock safety cap ended it, not the budget
         # validated along the operator's way: its steps, driven before the policy (0: none)
-        "human_way_steps": len(result.prefix or ()),
+        "human_way_steps": result.human_way_steps,
     }
