@@ -268,9 +268,12 @@ def readable(path: Path) -> int:
 def test_a_twin_stopped_by_sigterm_leaves_a_log_with_a_summary(tmp_path):
     """A real ``twinnav twin --log`` process, sent SIGTERM once its log holds messages."""
     path = tmp_path / "twin.mcap"
-    # td3dt on test-dense halts and retrains: a mission long enough that the stop lands in it
-    command = [sys.executable, "-m", "twinnav.cli", "twin", "--scenario", "test-dense",
-               "--method", "td3dt", "--log", str(path)]  # fmt: skip
+    # the paper's td3dt inside the U (seed 1) halts at 8.7 s and retrains for its whole budget
+    # (about a minute): the stop lands in the mission, not after it (on test-dense, over in
+    # 15 s, a fresh-clone CI run once sent the stop only as the mission was ending)
+    command = [sys.executable, "-m", "twinnav.cli", "twin", "--scenario", "test-u-trap",
+               "--method", "td3dt", "--planner", "none", "--seed", "1",
+               "--log", str(path)]  # fmt: skip
     child = subprocess.Popen(command, env=child_env(), stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
